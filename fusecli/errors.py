@@ -1,0 +1,54 @@
+"""User-facing errors of fuse and the exit codes they map to.
+
+Every mistake a user can make (bad file, bad YAML, unknown model) raises a ``FuseError``
+subclass whose message says what went wrong, where (file:line or config key) and how to fix it.
+The CLI prints the message on one line and exits with ``exit_code``. Anything else escaping to
+the CLI is an internal error (exit 1) and a bug.
+"""
+
+from __future__ import annotations
+
+
+class FuseError(Exception):
+    """Base class of all errors caused by input the user controls."""
+
+    exit_code: int = 2
+    kind: str = "error"
+
+    def __init__(self, message: str, *, where: str | None = None, hint: str | None = None):
+        self.message = message
+        self.where = where
+        self.hint = hint
+        super().__init__(self.one_line())
+
+    def one_line(self) -> str:
+        """Return ``where: message (hint)`` on a single line."""
+        text = self.message if not self.where else f"{self.where}: {self.message}"
+        if self.hint:
+            text = f"{text} — {self.hint}"
+        return " ".join(text.split())
+
+
+class InputError(FuseError):
+    """A log file that cannot be read: missing, empty, malformed, wrong units or columns."""
+
+    kind = "input error"
+
+
+class ConfigError(FuseError):
+    """A YAML config or mapping that is invalid: unknown key, bad value, wrong type."""
+
+    kind = "config error"
+
+
+class ModelError(FuseError):
+    """An unknown model, parameter or unsupported model/filter combination."""
+
+    kind = "model error"
+
+
+class NumericalError(FuseError):
+    """Estimation failed numerically (non-finite state, covariance not positive definite)."""
+
+    kind = "numerical error"
+    exit_code = 3
