@@ -1,0 +1,226 @@
+"""Fast reading of delimited text tables (CSV, TSV, …) into numpy columns, with exact errors.
+
+Parsing uses pyarrow's multithreaded CSV reader (≥ 1 M rows/s). When it fails, a slow pass over
+the text finds the offending line so that the error can say ``file:line`` and what is wrong.
+Empty cells become NaN with a null mask (``Table.missing``) so callers can tell "no sample of
+this sensor here" (empty) from a NaN written in the file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from fusecli.errors import InputError
+
+_DELIMITERS = [",", "\t", ";", "|", " "]
+
+
+@dataclass
+class Table:
+    """Columns of a text table: name → float64 values, name → missing-cell mask."""
+
+    source: str
+    names: list[str]
+    columns: dict[str, np.ndarray]
+    missing: dict[str, np.ndarray]
+    first_data_line: int  # 1-based line number of the first data row in the file
+    delimiter: str
+
+    @property
+    def n_rows(self) -> int:
+        """Number of data rows."""
+        return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
+
+
+def read_bytes(path: str | Path, *, stdin: io.BufferedIOBase | None = None) -> tuple[bytes, str]:
+    """Read a file (or ``-`` for stdin) fully; return (bytes, display name)."""
+    if str(path) == "-":
+        import sys
+
+        stream = stdin if stdin is not None else sys.stdin.buffer
+        return stream.read(), "<stdin>"
+    p = Path(path)
+    try:
+        return p.read_bytes(), str(p)
+    except FileNotFoundError:
+        raise InputError("file not found", where=str(p), hint="check the path") from None
+    except IsADirectoryError:
+        raise InputError("is a directory, not a log file", where=str(p)) from None
+    except OSError as err:
+        raise InputError(f"cannot read: {err.strerror}", where=str(p)) from None
+
+
+def sniff_delimiter(sample: bytes) -> str:
+    """Guess the delimiter of a text table from its first lines (comma when unsure)."""
+    text = sample[:8192].decode("utf-8", errors="replace")
+    lines = [ln for ln in text.splitlines()[:20] if ln.strip() and not ln.startswith("#")]
+    if not lines:
+        return ","
+    best, best_score = ",", -1.0
+    for d in _DELIMITERS:
+        counts = [len(ln.split(d)) if d != " " else len(ln.split()) for ln in lines]
+        if min(counts) < 2:
+            continue
+        consistent = sum(c == counts[0] for c in counts) / len(counts)
+        score = consistent * 10 + counts[0] / 100 - (0.5 if d == " " else 0.0)
+        if score > best_score:
+            best, best_score = d, score
+    return best
+
+
+def read_table(
+    data: bytes,
+    source: str,
+    *,
+    delimiter: str | None = None,
+    header: int | None = 0,
+    skip_rows: int = 0,
+    comment: str | None = "#",
+    int_columns: tuple[str, ...] = (),
+    include: list[str] | None = None,
+) -> Table:
+    """Parse a delimited text table; all columns float64 except ``int_columns`` (int64).
+
+    ``header`` is the index (after ``skip_rows``) of the header line, or None for no header, in
+    which case columns are named "0", "1", …. Comment lines (starting with ``comment``) before
+    the data are skipped. Errors name the file, the line and the fix.
+    """
+    if not data.strip():
+        raise InputError("the file is empty", where=source, hint="record some data first")
+    lines_skipped, data = _strip_leading_comments(data, comment, skip_rows)
+    delim = delimiter if delimiter is not None else sniff_delimiter(data)
+    parse_opts = pacsv.ParseOptions(delimiter=delim, ignore_empty_lines=True)
+    names = _header_names(data, delim, header)
+    wanted = include if include is not None else names
+    missing_cols = [c for c in wanted if c not in names]
+    if missing_cols:
+        raise InputError(
+            f"column {missing_cols[0]!r} not found",
+            where=source,
+            hint=_columns_hint(names, data, delim),
+        )
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise InputError(f"column name {dup!r} appears twice in the header", where=source)
+    pa_names = [f"f{i}" for i in range(len(names))]
+    rename = dict(zip(pa_names, names, strict=True))
+    read_opts = pacsv.ReadOptions(
+        skip_rows=header + 1 if header is not None else 0,
+        column_names=pa_names,
+        block_size=1 << 24,
+    )
+    types = {pa_name: (pa.int64() if name in int_columns else pa.float64())
+             for pa_name, name in rename.items() if name in wanted}
+    convert_opts = pacsv.ConvertOptions(
+        column_types=types,
+        include_columns=[p for p, n in rename.items() if n in wanted],
+        null_values=[""],
+        strings_can_be_null=True,
+        quoted_strings_can_be_null=True,
+    )
+    try:
+        table = pacsv.read_csv(io.BytesIO(data), read_options=read_opts,
+                               parse_options=parse_opts, convert_options=convert_opts)
+    except (pa.ArrowInvalid, pa.ArrowTypeError, UnicodeDecodeError) as err:
+        raise _locate_error(data, source, delim, header, wanted, int_columns,
+                            lines_skipped, str(err)) from None
+    first_data_line = lines_skipped + (header + 2 if header is not None else 1)
+    if table.num_rows == 0:
+        raise InputError("the file has a header but no data rows", where=source)
+    columns: dict[str, np.ndarray] = {}
+    missing: dict[str, np.ndarray] = {}
+    for pa_name in table.column_names:
+        col = table.column(pa_name)
+        name = rename[pa_name]
+        if col.null_count:
+            missing[name] = col.is_null().to_numpy(zero_copy_only=False)
+            fill = 0 if name in int_columns else np.nan
+            columns[name] = col.fill_null(fill).to_numpy()
+        else:
+            missing[name] = np.zeros(table.num_rows, dtype=bool)
+            columns[name] = col.to_numpy()
+    return Table(source, [n for n in names if n in wanted], columns, missing,
+                 first_data_line, delim)
+
+
+def _strip_leading_comments(data: bytes, comment: str | None, skip_rows: int) -> tuple[int, bytes]:
+    """Drop ``skip_rows`` lines and then comment/blank lines before the table."""
+    pos, skipped = 0, 0
+    for _ in range(skip_rows):
+        nl = data.find(b"\n", pos)
+        if nl < 0:
+            raise InputError(f"fewer than {skip_rows} lines to skip", where=None)
+        pos, skipped = nl + 1, skipped + 1
+    if comment:
+        c = comment.encode()
+        while True:
+            nl = data.find(b"\n", pos)
+            line = data[pos: nl if nl >= 0 else len(data)]
+            if nl >= 0 and (line.lstrip().startswith(c) or not line.strip()):
+                pos, skipped = nl + 1, skipped + 1
+                continue
+            break
+    return skipped, data[pos:]
+
+
+def _header_names(data: bytes, delim: str, header: int | None) -> list[str]:
+    """Column names from the header line (or "0".."k-1" for a header-less file)."""
+    lines = data.split(b"\n", (header or 0) + 2)
+    idx = header or 0
+    if idx >= len(lines):
+        raise InputError(f"no header line {idx + 1}", where=None)
+    text = lines[idx].decode("utf-8", errors="replace").rstrip("\r")
+    cells = next(csv.reader([text], delimiter=delim)) if delim != " " else text.split()
+    if header is None:
+        return [str(i) for i in range(len(cells))]
+    return [c.strip() for c in cells]
+
+
+def _columns_hint(names: list[str], data: bytes, delim: str) -> str:
+    hint = f"columns in the file: {', '.join(repr(n) for n in names)}"
+    other = sniff_delimiter(data)
+    if len(names) == 1 and other != delim:
+        hint += f"; the file seems to use {other!r} as delimiter"
+    elif len(names) == 1:
+        hint += "; is the delimiter right? set 'delimiter:' in the mapping"
+    return hint
+
+
+def _locate_error(data: bytes, source: str, delim: str, header: int | None, wanted: list[str],
+                  int_columns: tuple[str, ...], lines_skipped: int, arrow_msg: str) -> InputError:
+    """Find the first offending line with a slow pass; return an InputError naming it."""
+    text = data.decode("utf-8", errors="replace").splitlines()
+    start = header + 1 if header is not None else 0
+    names = _header_names(data, delim, header)
+    index = {n: i for i, n in enumerate(names)}
+    for offset, raw in enumerate(text[start:]):
+        if not raw.strip():
+            continue
+        lineno = lines_skipped + start + offset + 1
+        cells = next(csv.reader([raw], delimiter=delim)) if delim != " " else raw.split()
+        if len(cells) != len(names):
+            return InputError(
+                f"expected {len(names)} fields but found {len(cells)}",
+                where=f"{source}:{lineno}",
+                hint="check the delimiter and that every row has all columns",
+            )
+        for name in wanted:
+            cell = cells[index[name]].strip()
+            if cell == "":
+                continue
+            try:
+                int(cell) if name in int_columns else float(cell)
+            except ValueError:
+                return InputError(
+                    f"column {name!r}: {cell[:40]!r} is not a number",
+                    where=f"{source}:{lineno}",
+                    hint="fix or remove that row",
+                )
+    return InputError(f"cannot parse the table ({arrow_msg.splitlines()[0]})", where=source)
