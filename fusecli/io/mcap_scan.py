@@ -1,0 +1,293 @@
+"""A streaming scanner of MCAP files that tolerates truncation.
+
+The file is read front to back in blocks (never the summary section, so a file a crashed recorder
+left behind reads as far as it goes). Top-level records and the records inside (uncompressed,
+zstd or lz4) chunks are located by a numba kernel; schemas and channels are parsed in Python and
+messages are handed on in batches as arrays of payload offsets into the decompressed buffer, so no
+Python work is done per message. A chunk cut by the end of the file is decompressed as far as its
+bytes go and the complete messages in it are kept.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+MAGIC = b"\x89MCAP0\r\n"
+BLOCK = 8 << 20
+_CAP = 1 << 16
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_DATA_END = 0x0F
+
+
+class McapFormatError(ValueError):
+    """The bytes are not an MCAP file (bad magic, empty, header missing)."""
+
+
+@njit(cache=True, nogil=True)
+def _scan(buf, start, end, ops, pos, lens, chan, logt):  # pragma: no cover - numba
+    """Locate complete records in buf[start:end]; return (count, position after the last)."""
+    cap = ops.shape[0]
+    n = 0
+    p = start
+    while n < cap and p + 9 <= end:
+        length = np.uint64(0)
+        for i in range(8):
+            length |= np.uint64(buf[p + 1 + i]) << np.uint64(8 * i)
+        if length > np.uint64(end - p - 9):
+            break
+        ln = np.int64(length)
+        op = buf[p]
+        ops[n] = op
+        pos[n] = p + 9
+        lens[n] = ln
+        if op == 5 and ln >= 22:
+            chan[n] = np.int32(buf[p + 9]) | (np.int32(buf[p + 10]) << 8)
+            t = np.uint64(0)
+            for i in range(8):
+                t |= np.uint64(buf[p + 15 + i]) << np.uint64(8 * i)
+            logt[n] = np.int64(t)
+        n += 1
+        p += 9 + ln
+    return n, p
+
+
+@njit(cache=True, nogil=True)
+def gather_rows(buf, offsets, length, out):  # pragma: no cover - numba
+    """Copy buf[offsets[i]:offsets[i]+length] into out[i] for every i."""
+    for i in range(offsets.shape[0]):
+        o = offsets[i]
+        for j in range(length):
+            out[i, j] = buf[o + j]
+
+
+@dataclass(frozen=True)
+class Schema:
+    """An MCAP schema record."""
+
+    id: int
+    name: str
+    encoding: str
+    data: bytes
+
+
+@dataclass(frozen=True)
+class Channel:
+    """An MCAP channel record."""
+
+    id: int
+    schema_id: int
+    topic: str
+    message_encoding: str
+    metadata: dict[str, str]
+
+
+@dataclass
+class Batch:
+    """Messages located in one buffer: payload offsets/lengths, channel ids and log times."""
+
+    buf: np.ndarray
+    offsets: np.ndarray
+    lengths: np.ndarray
+    channels: np.ndarray
+    log_time: np.ndarray
+
+
+@dataclass
+class ScanState:
+    """What the scan found besides messages: profile, completeness, counts, problems."""
+
+    profile: str = ""
+    complete: bool = False
+    messages: int = 0
+    lost_chunks: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def _string(b: bytes | memoryview, p: int) -> tuple[str, int]:
+    (n,) = struct.unpack_from("<I", b, p)
+    return bytes(b[p + 4 : p + 4 + n]).decode("utf-8", "replace"), p + 4 + n
+
+
+def parse_schema(body: memoryview) -> Schema:
+    """Decode a Schema record body."""
+    (sid,) = struct.unpack_from("<H", body, 0)
+    name, p = _string(body, 2)
+    enc, p = _string(body, p)
+    (n,) = struct.unpack_from("<I", body, p)
+    return Schema(sid, name, enc, bytes(body[p + 4 : p + 4 + n]))
+
+
+def parse_channel(body: memoryview) -> Channel:
+    """Decode a Channel record body."""
+    cid, sid = struct.unpack_from("<HH", body, 0)
+    topic, p = _string(body, 4)
+    enc, p = _string(body, p)
+    (n,) = struct.unpack_from("<I", body, p)
+    p += 4
+    end = p + n
+    meta: dict[str, str] = {}
+    while p < end:
+        k, p = _string(body, p)
+        v, p = _string(body, p)
+        meta[k] = v
+    return Channel(cid, sid, topic, enc, meta)
+
+
+def _decompress(kind: str, data: bytes | memoryview, size: int, partial: bool) -> bytes | None:
+    if kind == "":
+        return bytes(data)
+    if kind == "zstd":
+        import zstandard
+
+        if partial:
+            try:
+                return zstandard.ZstdDecompressor().decompressobj().decompress(bytes(data))
+            except zstandard.ZstdError:
+                return b""
+        return zstandard.ZstdDecompressor().decompress(bytes(data), max_output_size=size)
+    if kind == "lz4":
+        import lz4.frame
+
+        if partial:
+            try:
+                return lz4.frame.LZ4FrameDecompressor().decompress(bytes(data))
+            except RuntimeError:
+                return b""
+        return lz4.frame.decompress(bytes(data))
+    return None
+
+
+class Scanner:
+    """Iterate the schemas, channels and message batches of an MCAP file, front to back."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.state = ScanState()
+        self._ops = np.empty(_CAP, np.uint8)
+        self._pos = np.empty(_CAP, np.int64)
+        self._len = np.empty(_CAP, np.int64)
+        self._chan = np.zeros(_CAP, np.int32)
+        self._logt = np.zeros(_CAP, np.int64)
+
+    def __iter__(self) -> Iterator[Schema | Channel | Batch]:
+        with self.path.open("rb") as f:
+            head = f.read(len(MAGIC))
+            if not head:
+                raise McapFormatError("the file is empty")
+            if head[:5] != MAGIC[:5]:
+                raise McapFormatError("the file does not start with the MCAP magic bytes")
+            carry = b""
+            seen_header = False
+            while True:
+                data = f.read(BLOCK)
+                buf = carry + data if carry else data
+                arr = np.frombuffer(buf, np.uint8)
+                p, done = 0, False
+                for item in self._records(arr, 0, len(arr), top=True):
+                    if isinstance(item, int):
+                        p = item
+                    elif item == "footer":
+                        done = True
+                    elif item == "header":
+                        seen_header = True
+                    else:
+                        yield item
+                    if done:
+                        break
+                if not seen_header:
+                    raise McapFormatError("the MCAP header record is missing or cut")
+                if done:
+                    self.state.complete = True
+                    return
+                carry = buf[p:]
+                if not data:
+                    break
+                if len(carry) >= 9:
+                    (need,) = struct.unpack_from("<Q", carry, 1)
+                    if need + 9 > BLOCK:
+                        carry += f.read(need + 9 - len(carry))
+            if len(carry) >= 9 and carry[0] == OP_CHUNK:
+                yield from self._partial_chunk(memoryview(carry)[9:])
+
+    def _records(self, arr: np.ndarray, start: int, end: int, *, top: bool):
+        """Yield records of arr[start:end]; ints report how far complete records reached."""
+        p = start
+        while True:
+            n, p_next = _scan(
+                arr, p, end, self._ops, self._pos, self._len, self._chan, self._logt
+            )
+            ops = self._ops[:n].copy()
+            pos, lens = self._pos[:n].copy(), self._len[:n].copy()
+            chan, logt = self._chan[:n].copy(), self._logt[:n].copy()
+            others = np.flatnonzero(ops != OP_MESSAGE)
+            prev = 0
+            for k in [*others.tolist(), n]:
+                if k > prev:
+                    yield from self._batch(arr, pos[prev:k], lens[prev:k], chan[prev:k],
+                                           logt[prev:k])
+                prev = k + 1
+                if k == n:
+                    break
+                body = memoryview(arr)[pos[k] : pos[k] + lens[k]]
+                op = int(ops[k])
+                if op == OP_HEADER:
+                    self.state.profile, _ = _string(body, 0)
+                    yield "header"
+                elif op == OP_SCHEMA:
+                    yield parse_schema(body)
+                elif op == OP_CHANNEL:
+                    yield parse_channel(body)
+                elif op == OP_CHUNK and top:
+                    yield from self._chunk(body, partial=False)
+                elif op in (OP_FOOTER, OP_DATA_END) and top:
+                    yield int(pos[k] + lens[k])
+                    yield "footer"
+                    return
+            p = p_next
+            if top:
+                yield p
+            if n < _CAP:
+                return
+
+    def _batch(self, arr, pos, lens, chan, logt) -> Iterator[Batch]:
+        ok = lens >= 22
+        if not ok.all():
+            self.state.notes.append(f"{int((~ok).sum())} malformed message records skipped")
+            pos, lens, chan, logt = pos[ok], lens[ok], chan[ok], logt[ok]
+        if len(pos):
+            self.state.messages += len(pos)
+            yield Batch(arr, pos + 22, lens - 22, chan, logt)
+
+    def _chunk(self, body: memoryview, *, partial: bool) -> Iterator[Schema | Channel | Batch]:
+        if len(body) < 28:
+            self.state.lost_chunks += 1
+            return
+        (size,) = struct.unpack_from("<Q", body, 16)
+        try:
+            kind, p = _string(body, 28)
+            (nrec,) = struct.unpack_from("<Q", body, p)
+        except struct.error:
+            self.state.lost_chunks += 1
+            return
+        data = body[p + 8 : p + 8 + nrec]
+        raw = _decompress(kind, data, size, partial)
+        if raw is None:
+            self.state.lost_chunks += 1
+            self.state.notes.append(f"chunk with unsupported compression {kind!r} skipped")
+            return
+        inner = np.frombuffer(raw, np.uint8)
+        for item in self._records(inner, 0, len(inner), top=False):
+            if not isinstance(item, int | str):
+                yield item
+
+    def _partial_chunk(self, body: memoryview) -> Iterator[Schema | Channel | Batch]:
+        before = self.state.messages
+        yield from self._chunk(body, partial=True)
+        if self.state.messages == before:
+            self.state.lost_chunks += 1
