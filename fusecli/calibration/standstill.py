@@ -16,9 +16,11 @@ mean) is the sum of four independent χ² terms::
 
 so under H0, T ~ χ²(ν) with ν = 3 n_g + 3 n_a − 2 (one sensor only: drop its terms). A window is
 declared at rest when T ≤ χ²_ν⁻¹(1 − P_fa), with ``P_fa`` the per-window false-alarm rate;
-runs of rest shorter than ``min_duration_s`` are discarded. Windows are defined in time, not in
-samples (``searchsorted`` on the stamps), so jittery or bursty stamps and rates from ~10 Hz to
-~1 kHz give the same test; all window sums come from cumulative sums (O(N), no Python loop).
+rests separated by at most ``max_gap_s`` (default: one window, the footprint of a single
+glitch sample) are merged, then runs shorter than ``min_duration_s`` are discarded. Windows
+are defined in time, not in samples (``searchsorted`` on the stamps), so jittery or bursty
+stamps and rates from ~10 Hz to ~1 kHz give the same test; all window sums come from
+cumulative sums (O(N), no Python loop).
 
 Noise variances σ_g², σ_a², the bias b_g and g_ref come from the caller (config or calibration
 file) or, when not given, from the quietest part of the log: the per-window variance over
@@ -94,6 +96,18 @@ def in_intervals(t_ns: np.ndarray, intervals_ns: np.ndarray) -> np.ndarray:
     return out
 
 
+def merge_gaps(intervals_ns: np.ndarray, max_gap_ns: int) -> np.ndarray:
+    """Merge consecutive intervals separated by at most ``max_gap_ns`` (debouncing)."""
+    iv = np.asarray(intervals_ns, dtype=np.int64).reshape(-1, 2)
+    if len(iv) < 2 or max_gap_ns <= 0:
+        return iv
+    new = np.concatenate(([True], iv[1:, 0] - iv[:-1, 1] > max_gap_ns))
+    grp = np.cumsum(new) - 1
+    starts = iv[new, 0]
+    ends = np.maximum.reduceat(iv[:, 1], np.flatnonzero(new))
+    return np.stack([starts, ends], axis=1)[: grp[-1] + 1]
+
+
 def runs(flags: np.ndarray) -> np.ndarray:
     """Index pairs (first, last) of the runs of True in a boolean array, shape (M, 2)."""
     f = np.concatenate(([False], np.asarray(flags, dtype=bool), [False]))
@@ -139,6 +153,12 @@ def _check(name: str, pair: ArrayPair | None) -> ArrayPair | None:
     return t, v
 
 
+def _floor(sigma: np.ndarray) -> np.ndarray:
+    """Keep estimated σ positive: an axis with no visible noise (quantised, held) gets 5 % of
+    the largest axis σ (or 1e-9 when every axis is noiseless)."""
+    return np.maximum(sigma, max(0.05 * float(np.max(sigma)), 1e-9))
+
+
 def estimate_rest_noise(
     gyr: ArrayPair | None,
     acc: ArrayPair | None,
@@ -180,11 +200,11 @@ def estimate_rest_noise(
     out: dict[str, np.ndarray | float | None] = {}
     if "gyr" in parts:
         n, m, var = parts["gyr"]
-        out["sigma_gyr"] = np.sqrt(np.mean(var[sel], axis=0))
+        out["sigma_gyr"] = _floor(np.sqrt(np.mean(var[sel], axis=0)))
         out["gyro_bias"] = np.mean(m[sel], axis=0)
     if "acc" in parts:
         n, m, var = parts["acc"]
-        out["sigma_acc"] = np.sqrt(np.mean(var[sel], axis=0))
+        out["sigma_acc"] = _floor(np.sqrt(np.mean(var[sel], axis=0)))
         out["g_ref"] = float(np.mean(np.linalg.norm(m[sel], axis=1)))
     return RestNoise(
         sigma_gyr=out.get("sigma_gyr"),  # type: ignore[arg-type]
@@ -210,8 +230,9 @@ def detect_standstill(
     *,
     noise: RestNoise | None = None,
     window_s: float = 0.25,
-    false_alarm: float = 1e-3,
+    false_alarm: float = 1e-6,
     min_duration_s: float = 0.5,
+    max_gap_s: float | None = None,
     gyro_bias_tol: float = 0.005,
     acc_norm_tol: float | None = None,
 ) -> StandstillResult:
@@ -264,6 +285,7 @@ def detect_standstill(
     flags = valid & (stat <= thr)
     r = runs(flags)
     iv = np.stack([tq[r[:, 0]], tq[r[:, 1]]], axis=1) if len(r) else np.zeros((0, 2), np.int64)
+    iv = merge_gaps(iv, int((window_s if max_gap_s is None else max_gap_s) * 1e9))
     keep = (iv[:, 1] - iv[:, 0]) >= int(min_duration_s * 1e9)
     iv = iv[keep]
     flags = in_intervals(tq, iv)
@@ -271,6 +293,7 @@ def detect_standstill(
         "window_s": window_s,
         "false_alarm": false_alarm,
         "min_duration_s": min_duration_s,
+        "max_gap_s": window_s if max_gap_s is None else max_gap_s,
         "gyro_bias_tol": gyro_bias_tol,
         "acc_norm_tol": 0.02 * g_ref if acc_norm_tol is None else acc_norm_tol,
     }
