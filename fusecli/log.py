@@ -55,6 +55,8 @@ class Stream:
     components: tuple[str, ...]
     unit: str
     frame: str = "body"
+    #: what the reader repaired: counts of "nonfinite", "out_of_order", "duplicates" dropped
+    repairs: dict[str, int] = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
         t = np.ascontiguousarray(self.t_ns, dtype=np.int64)
@@ -95,6 +97,13 @@ class Stream:
         """The samples with t0_ns <= t < t1_ns."""
         i0, i1 = np.searchsorted(self.t_ns, [t0_ns, t1_ns])
         return Stream(self.t_ns[i0:i1], self.values[i0:i1], self.components, self.unit, self.frame)
+
+    def replace(self, **changes: object) -> Stream:
+        """A copy with some fields changed (e.g. calibrated values)."""
+        fields = {"t_ns": self.t_ns, "values": self.values, "components": self.components,
+                  "unit": self.unit, "frame": self.frame, "repairs": self.repairs}
+        fields.update(changes)
+        return Stream(**fields)  # type: ignore[arg-type]
 
 
 @dataclass
@@ -179,23 +188,27 @@ def make_stream(
     if v.ndim == 1:
         v = v.reshape(-1, 1)
     notes: list[str] = []
+    repairs: dict[str, int] = {}
     finite = np.isfinite(v).all(axis=1)
     if not finite.all():
-        notes.append(f"{int((~finite).sum())} samples with NaN/inf values dropped")
+        repairs["nonfinite"] = int((~finite).sum())
+        notes.append(f"{repairs['nonfinite']} samples with NaN/inf values dropped")
         t, v = t[finite], v[finite]
     if t.size > 1:
         steps = np.diff(t)
         if (steps < 0).any():
-            notes.append(f"{int((steps < 0).sum())} out-of-order stamps sorted")
+            repairs["out_of_order"] = int((steps < 0).sum())
+            notes.append(f"{repairs['out_of_order']} out-of-order stamps sorted")
             order = np.argsort(t, kind="stable")
             t, v = t[order], v[order]
             steps = np.diff(t)
         dup = steps == 0
         if dup.any():
-            notes.append(f"{int(dup.sum())} samples with duplicate stamps dropped")
+            repairs["duplicates"] = int(dup.sum())
+            notes.append(f"{repairs['duplicates']} samples with duplicate stamps dropped")
             keep = np.concatenate(([True], ~dup))
             t, v = t[keep], v[keep]
     if notes and warnings is not None:
         prefix = f"{source}: " if source else ""
         warnings.append(f"{prefix}stream {name!r}: " + "; ".join(notes))
-    return Stream(t, v, tuple(components), unit, frame)
+    return Stream(t, v, tuple(components), unit, frame, repairs)

@@ -170,6 +170,16 @@ def _strip_leading_comments(data: bytes, comment: str | None, skip_rows: int) ->
     return skipped, data[pos:]
 
 
+def _split(text: str, delim: str) -> list[str]:
+    """Split one line into cells (csv quoting rules; whitespace runs for a space delimiter)."""
+    if delim == " ":
+        return text.split()
+    try:
+        return next(csv.reader([text], delimiter=delim), [])
+    except csv.Error:
+        return text.split(delim)
+
+
 def _header_names(data: bytes, delim: str, header: int | None) -> list[str]:
     """Column names from the header line (or "0".."k-1" for a header-less file)."""
     lines = data.split(b"\n", (header or 0) + 2)
@@ -177,7 +187,7 @@ def _header_names(data: bytes, delim: str, header: int | None) -> list[str]:
     if idx >= len(lines):
         raise InputError(f"no header line {idx + 1}", where=None)
     text = lines[idx].decode("utf-8", errors="replace").rstrip("\r")
-    cells = next(csv.reader([text], delimiter=delim)) if delim != " " else text.split()
+    cells = _split(text, delim)
     if header is None:
         return [str(i) for i in range(len(cells))]
     return [c.strip() for c in cells]
@@ -204,7 +214,7 @@ def _locate_error(data: bytes, source: str, delim: str, header: int | None, want
         if not raw.strip():
             continue
         lineno = lines_skipped + start + offset + 1
-        cells = next(csv.reader([raw], delimiter=delim)) if delim != " " else raw.split()
+        cells = _split(raw, delim)
         if len(cells) != len(names):
             return InputError(
                 f"expected {len(names)} fields but found {len(cells)}",
