@@ -1,0 +1,456 @@
+r"""Error-state (multiplicative) EKF for orientation, with an RTS smoother.
+
+Conventions
+-----------
+* Quaternion ``q = (w, x, y, z)``, Hamilton, scalar first, **body-to-world**: ``R(q)`` maps body
+  vectors to the world frame; ``scipy.spatial.transform.Rotation.from_quat(q[[1, 2, 3, 0]])``
+  is the same rotation.
+* World frame ENU (x east, y north — magnetic north as seen by the magnetometer at start —,
+  z up). Gravity ``g = (0, 0, -9.81)``: an accelerometer at rest reads ``e = (0, 0, +9.81)``
+  in the world, i.e. ``R(q)^T e`` in the body.
+* Units: rad/s, m/s², µT (any unit for the magnetometer, ``mag_noise`` in the same unit), time
+  stamps int64 ns, ``dt`` in float seconds from the stamps (never an assumed rate).
+
+State (order matters: it is the order of P)
+--------------------------------------------
+nominal ``x = (q, b_g)``; error state ``δx = (δθ, δb)`` in R⁶ with the attitude error in the
+**world** frame, ``q_true = Exp(δθ) ⊗ q``, ``b_true = b + δb``; covariance ``P`` (6×6) of δx.
+The world-frame error makes the accelerometer see only (δθ_x, δθ_y) and the heading error be
+δθ_z, which is what the metrics below and the heading-only magnetometer update need.
+
+Time update (gyro ω_m at t_k covers the interval (t_{k-1}, t_k], zero-order hold)
+-----------------------------------------------------------------------------------
+``q ← q ⊗ Exp((ω_m − b) dt)`` with ``Exp(v) = (cos(|v|/2), sin(|v|/2) v/|v|)`` (Taylor form for
+|v| < 1e-4), renormalised. Error dynamics ``δθ̇ = −R(q) (δb + n_g)``, ``δḃ = n_b`` give
+
+    Φ = [[I, G], [0, I]],  G = −R(q_k) dt,   Q = diag(σ_g² dt I, σ_b² dt I)
+
+(the O(σ_b² dt²) cross terms are below 1e-12 at IMU rates and left out). P is propagated by
+3×3 blocks: ``A' = A + G Cᵀ + C Gᵀ + G B Gᵀ + σ_g² dt I``, ``C' = C + G B``, ``B' = B + σ_b² dt I``.
+A measurement stamped between gyro samples is processed after propagating to its own stamp with
+the gyro sample that covers it (the next one); the remainder is propagated by that gyro sample.
+
+Accelerometer (gravity direction, quasi-static)
+-----------------------------------------------
+``y_acc = R(q_true)ᵀ e + n``. Rotated into the world with the estimate:
+``r = R(q) y_acc − e ≈ e × δθ + R n``, i.e. ``r_x = −g δθ_y``, ``r_y = g δθ_x`` (2 rows, H on δθ
+only); ``r_z`` (the norm error) carries no first-order attitude information and only enters the
+gate. Noise ``σ² = acc_noise² + (acc_norm_gain (|y| − g))² + (acc_gyro_gain |ω − b|)²`` (adaptive:
+linear acceleration shows as a norm error and comes with rotation).
+
+Magnetometer (heading only)
+---------------------------
+The field reference ``m_ref = (0, h, v)`` (horizontal norm along +y, vertical component) is taken
+at initialisation. Gate: the full 3-D world residual ``R(q) y_mag − m_ref ≈ [m_ref]× δθ + n``
+(tests norm, dip and heading together, 3 dof). Update, when accepted: the scalar heading residual
+``r = π/2 − atan2(m_w,y, m_w,x)`` (wrapped, m_w = R(q) y_mag), linearised
+``r ≈ δθ_z − m_z (m_x δθ_x + m_y δθ_y) / h²`` with noise ``mag_noise² / h² + mag_heading_noise²``.
+With ``mag_tilt_lock`` (default) the gain rows of δθ_x, δθ_y are set to zero, so a magnetic
+error can never tilt the inclination; the Joseph form keeps P exact for this sub-optimal gain.
+Heading-only was chosen over a full 3-D update because indoor fields are disturbed mostly in
+direction and norm while the accelerometer already fixes the inclination better.
+
+Gating (hypothesis test)
+------------------------
+H0: innovation ~ N(0, S); the NIS ``rᵀ S⁻¹ r`` ~ χ²(m). Reject when NIS > χ²_{1−α}(m) with the
+configured false-alarm rate α (``acc_gate_alpha``, ``mag_gate_alpha``; 0 disables the gate).
+Rejected updates are counted and flagged per sample. After rejecting continuously for
+``acc_max_reject_s`` (``mag_max_reject_s``) the update is accepted again (for the magnetometer
+the new field is taken as the reference), so the filter cannot lock itself out.
+
+Covariance update: Joseph form ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ``, symmetrised, after
+which the error state is injected (``q ← Exp(K r)_θ ⊗ q``, ``b ← b + (K r)_b``; the reset Jacobian
+``I − [δθ/2]×`` is taken as I). Non-finite state → :class:`fusecli.errors.NumericalError` naming
+the sample time and the update that produced it (the kernel returns a status code).
+
+Smoother (offline): Rauch–Tung–Striebel over the error state around the filtered nominal
+trajectory — see :func:`fusecli.filters.attitude_kernel.rts_kernel`. It stores 32 floats per
+propagation step (q, b, P upper triangle, dt, ω): 256 B/sample.
+
+Initialisation: mean of the accelerometer (and magnetometer) samples in the first
+``init_window_s``: tilt from gravity (body z of the world = a/|a|), heading from the horizontal
+magnetic field (world x = m × a / |m × a|, east); without magnetometer the heading is the one of
+the shortest rotation taking body z to the measured up, and its σ is π.
+
+Design (VQF style): :class:`AttitudeParams` (frozen, user-facing), coefficients derived once
+(:func:`attitude_coefficients`), mutable state :class:`AttitudeState` (arrays, copyable).
+
+Public API
+----------
+``AttitudeParams``, ``AttitudeState``, ``AttitudeResult``, ``AttitudeFilter`` (chunked online
+processing with ``save()``/``restore()``), ``run_attitude(t_gyr_ns, gyr, t_acc_ns, acc,
+t_mag_ns=None, mag=None, params=AttitudeParams(), smoother=False) -> AttitudeResult``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import chi2
+
+from fusecli.errors import InputError, NumericalError
+from fusecli.filters import attitude_kernel as ak
+
+__all__ = [
+    "AttitudeFilter",
+    "AttitudeParams",
+    "AttitudeResult",
+    "AttitudeState",
+    "attitude_coefficients",
+    "run_attitude",
+]
+
+
+@dataclass(frozen=True)
+class AttitudeParams:
+    """Parameters of the attitude EKF (SI units; defaults are phone-grade, tuned on simulation)."""
+
+    gyro_noise: float = 3e-3  # gyro white-noise density [rad/s/√Hz]
+    gyro_bias_rw: float = 1e-4  # gyro bias random walk [rad/s²/√Hz]
+    acc_noise: float = 0.5  # accelerometer noise incl. unmodelled linear acceleration [m/s²]
+    acc_norm_gain: float = 1.0  # adaptive R: multiplies ||a| − g| [-]
+    acc_gyro_gain: float = 0.0  # adaptive R: multiplies |ω| [m/s² per rad/s]
+    mag_noise: float = 2.0  # magnetometer noise incl. calibration residuals [µT]
+    mag_heading_noise: float = 0.0  # extra heading noise [rad]
+    acc_gate_alpha: float = 1e-3  # false-alarm rate of the acc χ² gate (0: no gate)
+    mag_gate_alpha: float = 1e-4  # false-alarm rate of the mag χ² gate (0: no gate)
+    acc_max_reject_s: float = 2.0
+    mag_max_reject_s: float = 20.0
+    use_mag: bool = True
+    mag_tilt_lock: bool = True
+    mag_min_horizontal: float = 1.0  # floor of the horizontal field in the heading noise [µT]
+    gravity: float = 9.81
+    init_window_s: float = 0.05
+    init_tilt_std: float = 0.05  # [rad]
+    init_heading_std: float = 0.2  # [rad] with magnetometer; π without
+    init_bias_std: float = 0.02  # [rad/s]
+
+    def __post_init__(self) -> None:
+        """Validate ranges."""
+        for name in ("gyro_noise", "acc_noise", "mag_noise", "gravity", "init_tilt_std",
+                     "init_heading_std", "init_bias_std"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ValueError(f"AttitudeParams.{name} must be a positive number, got {v!r}")
+        for name in ("acc_gate_alpha", "mag_gate_alpha"):
+            v = getattr(self, name)
+            if not 0.0 <= v < 1.0:
+                raise ValueError(f"AttitudeParams.{name} must be in [0, 1), got {v!r}")
+
+
+def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
+    """Derive the kernel coefficient array from the parameters (done once)."""
+    co = np.zeros(ak.CO_LEN)
+    co[ak.CO_GYR_VAR] = p.gyro_noise**2
+    co[ak.CO_BIAS_VAR] = p.gyro_bias_rw**2
+    co[ak.CO_ACC_VAR] = p.acc_noise**2
+    co[ak.CO_MAG_VAR] = p.mag_noise**2
+    co[ak.CO_G] = p.gravity
+    co[ak.CO_ACC_GATE] = chi2.ppf(1.0 - p.acc_gate_alpha, 3) if p.acc_gate_alpha > 0 else 0.0
+    co[ak.CO_MAG_GATE] = chi2.ppf(1.0 - p.mag_gate_alpha, 3) if p.mag_gate_alpha > 0 else 0.0
+    co[ak.CO_ACC_NORM_GAIN] = p.acc_norm_gain
+    co[ak.CO_ACC_GYR_GAIN] = p.acc_gyro_gain
+    co[ak.CO_ACC_MAX_REJ] = p.acc_max_reject_s * 1e9
+    co[ak.CO_MAG_MAX_REJ] = p.mag_max_reject_s * 1e9
+    co[ak.CO_USE_MAG] = 1.0 if p.use_mag else 0.0
+    co[ak.CO_MAG_HMIN] = p.mag_min_horizontal
+    co[ak.CO_MAG_TILT_LOCK] = 1.0 if p.mag_tilt_lock else 0.0
+    co[ak.CO_MAG_HEAD_VAR] = p.mag_heading_noise**2
+    return co
+
+
+_EMPTY_T = np.zeros(0, dtype=np.int64)
+_EMPTY_V = np.zeros((0, 3))
+
+
+@dataclass
+class AttitudeState:
+    """Mutable filter state: kernel arrays plus measurements waiting for the next gyro chunk."""
+
+    st: np.ndarray
+    ist: np.ndarray
+    pend_t_acc: np.ndarray = field(default_factory=lambda: _EMPTY_T.copy())
+    pend_acc: np.ndarray = field(default_factory=lambda: _EMPTY_V.copy())
+    pend_t_mag: np.ndarray = field(default_factory=lambda: _EMPTY_T.copy())
+    pend_mag: np.ndarray = field(default_factory=lambda: _EMPTY_V.copy())
+
+    def copy(self) -> AttitudeState:
+        """Deep copy (what save/restore hands out)."""
+        return AttitudeState(self.st.copy(), self.ist.copy(), self.pend_t_acc.copy(),
+                             self.pend_acc.copy(), self.pend_t_mag.copy(), self.pend_mag.copy())
+
+    @property
+    def t_ns(self) -> int:
+        """Time of the state [ns]."""
+        return int(self.ist[ak.IST_T])
+
+    @property
+    def q(self) -> np.ndarray:
+        """Quaternion (w, x, y, z), body-to-world."""
+        return self.st[ak.ST_Q:ak.ST_Q + 4].copy()
+
+    @property
+    def bias(self) -> np.ndarray:
+        """Gyro bias [rad/s]."""
+        return self.st[ak.ST_B:ak.ST_B + 3].copy()
+
+    @property
+    def P(self) -> np.ndarray:
+        """Error-state covariance (6×6, order δθ_world, δb)."""
+        return self.st[ak.ST_P:ak.ST_P + 36].reshape(6, 6).copy()
+
+
+@dataclass
+class AttitudeResult:
+    """Filter (and smoother) output, one row per gyro sample; NIS/flags per measurement."""
+
+    t_ns: np.ndarray
+    q: np.ndarray
+    bias: np.ndarray
+    P_diag: np.ndarray
+    t_acc_ns: np.ndarray
+    nis_acc: np.ndarray
+    acc_rejected: np.ndarray
+    t_mag_ns: np.ndarray
+    nis_mag: np.ndarray
+    mag_rejected: np.ndarray
+    P: np.ndarray | None = None
+    q_smooth: np.ndarray | None = None
+    bias_smooth: np.ndarray | None = None
+    P_diag_smooth: np.ndarray | None = None
+
+
+def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Quaternion (w, x, y, z) of a rotation matrix (Shepperd)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s]
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = [(R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s]
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = [(R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s]
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = [(R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s]
+    qa = np.array(q)
+    qa /= np.linalg.norm(qa)
+    return qa if qa[0] >= 0 else -qa
+
+
+def initial_quaternion(acc: np.ndarray, mag: np.ndarray | None = None) -> np.ndarray:
+    """Body-to-world quaternion from one (mean) accelerometer and optional magnetometer sample."""
+    a = np.asarray(acc, dtype=float)
+    na = np.linalg.norm(a)
+    if not na > 0:
+        raise InputError("accelerometer reads zero at initialisation; cannot find 'up'")
+    z = a / na  # world up in body coordinates
+    if mag is not None:
+        e = np.cross(np.asarray(mag, dtype=float), z)
+        ne = np.linalg.norm(e)
+        if ne > 1e-9 * max(1.0, np.linalg.norm(mag)):
+            x = e / ne
+            y = np.cross(z, x)
+            return _quat_from_matrix(np.array([x, y, z]))
+    # shortest rotation taking body z to up (world z): q such that R(q) z_b_up ... inverse of it
+    c = z[2]
+    v = np.array([z[1], -z[0], 0.0])  # (z_body_up) x (0,0,1) direction, world->body axis
+    if c < -1 + 1e-12:
+        return np.array([0.0, 1.0, 0.0, 0.0])
+    q = np.array([1.0 + c, v[0], v[1], v[2]])
+    # q rotates body vector z to world e_z: R(q) z = e_z
+    return q / np.linalg.norm(q)
+
+
+def _as_stream(t: np.ndarray | None, v: np.ndarray | None, name: str) -> tuple[np.ndarray,
+                                                                            np.ndarray]:
+    """Validate one stamped stream → (int64 stamps, C-contiguous float64 (N, 3))."""
+    if t is None or v is None:
+        return _EMPTY_T.copy(), _EMPTY_V.copy()
+    ta = np.ascontiguousarray(t, dtype=np.int64)
+    va = np.ascontiguousarray(v, dtype=np.float64)
+    if va.ndim != 2 or va.shape[1] != 3 or ta.ndim != 1 or ta.shape[0] != va.shape[0]:
+        raise InputError(f"{name}: expected stamps (N,) and values (N, 3), got {ta.shape} "
+                         f"and {va.shape}")
+    if ta.shape[0] > 1 and np.any(np.diff(ta) < 0):
+        k = int(np.argmax(np.diff(ta) < 0))
+        raise InputError(f"{name}: time stamps go backwards at sample {k + 1} "
+                         f"({ta[k] * 1e-9:.6f} s → {ta[k + 1] * 1e-9:.6f} s)",
+                         hint="sort the log by time")
+    return ta, va
+
+
+class AttitudeFilter:
+    """Online attitude EKF over stamped chunks; state can be saved and restored bit-exactly."""
+
+    def __init__(self, params: AttitudeParams | None = None,
+                 state: AttitudeState | None = None) -> None:
+        self.params = params if params is not None else AttitudeParams()
+        self.coeffs = attitude_coefficients(self.params)
+        self._state = state.copy() if state is not None else None
+        self._W = np.zeros(ak.W_LEN)
+
+    # --- state handling ----------------------------------------------------------------------
+    def initialize(self, t_ns: int, acc: np.ndarray, mag: np.ndarray | None = None) -> None:
+        """Start at t_ns from a (mean) accelerometer and optional magnetometer vector."""
+        p = self.params
+        use_mag = mag is not None and p.use_mag
+        q = initial_quaternion(acc, mag if use_mag else None)
+        st = np.zeros(ak.ST_LEN)
+        st[ak.ST_Q:ak.ST_Q + 4] = q
+        P = np.zeros((6, 6))
+        P[0, 0] = P[1, 1] = p.init_tilt_std**2
+        P[2, 2] = p.init_heading_std**2 if use_mag else math.pi**2
+        P[3:, 3:] = np.eye(3) * p.init_bias_std**2
+        st[ak.ST_P:ak.ST_P + 36] = P.ravel()
+        ist = np.zeros(ak.IST_LEN, dtype=np.int64)
+        ist[ak.IST_T] = int(t_ns)
+        ist[ak.IST_ACC_REJ_START] = -1
+        ist[ak.IST_MAG_REJ_START] = -1
+        if use_mag:
+            Rm = _rot(q)
+            mw = Rm @ np.asarray(mag, dtype=float)
+            st[ak.ST_MH] = math.hypot(mw[0], mw[1])
+            st[ak.ST_MV] = mw[2]
+            ist[ak.IST_MAG_REF] = 1
+        self._state = AttitudeState(st, ist)
+
+    def save(self) -> AttitudeState:
+        """A deep copy of the mutable state."""
+        if self._state is None:
+            raise RuntimeError("AttitudeFilter.save() before initialize()")
+        return self._state.copy()
+
+    @classmethod
+    def restore(cls, params: AttitudeParams, state: AttitudeState) -> AttitudeFilter:
+        """A fresh filter continuing from a saved state."""
+        return cls(params, state)
+
+    @property
+    def initialized(self) -> bool:
+        """True once initialize() ran or a state was restored."""
+        return self._state is not None
+
+    # --- processing -----------------------------------------------------------------------------
+    def update(self, t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray | None = None,
+               acc: np.ndarray | None = None, t_mag_ns: np.ndarray | None = None,
+               mag: np.ndarray | None = None, *, full_cov: bool = False,
+               _store: bool = False) -> AttitudeResult:
+        """Process one chunk; measurements after the chunk's last gyro stamp wait for the next."""
+        if self._state is None:
+            raise RuntimeError("AttitudeFilter.update() before initialize()")
+        s = self._state
+        tg, g = _as_stream(t_gyr_ns, gyr, "gyro")
+        ta, a = _as_stream(t_acc_ns, acc, "accelerometer")
+        tm, m = _as_stream(t_mag_ns, mag, "magnetometer")
+        if s.pend_t_acc.size:
+            ta = np.concatenate([s.pend_t_acc, ta])
+            a = np.concatenate([s.pend_acc, a])
+        if s.pend_t_mag.size:
+            tm = np.concatenate([s.pend_t_mag, tm])
+            m = np.concatenate([s.pend_mag, m])
+        if not self.params.use_mag:
+            tm, m = _EMPTY_T.copy(), _EMPTY_V.copy()
+        ng, na, nm = tg.shape[0], ta.shape[0], tm.shape[0]
+        out_q = np.full((ng, 4), np.nan)
+        out_b = np.full((ng, 3), np.nan)
+        out_pd = np.full((ng, 6), np.nan)
+        nis_a = np.full(na, np.nan)
+        ok_a = np.ones(na, dtype=np.bool_)
+        nis_m = np.full(nm, np.nan)
+        ok_m = np.ones(nm, dtype=np.bool_)
+        out_P = np.full((ng, 6, 6), np.nan) if full_cov else np.zeros((0, 6, 6))
+        n_store = ng + na + nm + 1 if _store else 0
+        store = np.empty((n_store, ak.STORE_LEN))
+        store_slot = np.empty(n_store, dtype=np.int64)
+        info = np.zeros(6, dtype=np.int64)
+        ak.run_kernel(tg, g, ta, a, tm, m, self.coeffs, s.st, s.ist, self._W, out_q, out_b,
+                      out_pd, out_P, nis_a, ok_a, nis_m, ok_m, store, store_slot, info)
+        status, where, ca, cm, ns = (int(v) for v in info[:5])
+        if status != ak.STATUS_OK:
+            kind = {ak.STATUS_GYR: ("gyro propagation", tg),
+                    ak.STATUS_ACC: ("accelerometer update", ta),
+                    ak.STATUS_MAG: ("magnetometer update", tm)}[status]
+            t_bad = kind[1][where] * 1e-9
+            raise NumericalError(
+                f"attitude filter state became non-finite at t = {t_bad:.6f} s in the "
+                f"{kind[0]} (sample {where})",
+                hint="check the input for NaN/inf values or absurd magnitudes")
+        s.pend_t_acc, s.pend_acc = ta[ca:].copy(), a[ca:].copy()
+        s.pend_t_mag, s.pend_mag = tm[cm:].copy(), m[cm:].copy()
+        res = AttitudeResult(tg, out_q, out_b, out_pd, ta[:ca], nis_a[:ca], ~ok_a[:ca], tm[:cm],
+                             nis_m[:cm], ~ok_m[:cm], out_P if full_cov else None)
+        if _store:
+            self._last_store = (store, store_slot, ns)
+        return res
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (body-to-world) of a quaternion (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _ffill_rows(a: np.ndarray, written: np.ndarray) -> None:
+    """Forward-fill rows that the smoother did not write (duplicate gyro stamps)."""
+    if written.all():
+        return
+    idx = np.where(written, np.arange(written.size), 0)
+    np.maximum.accumulate(idx, out=idx)
+    a[:] = a[idx]
+
+
+def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, acc: np.ndarray,
+                 t_mag_ns: np.ndarray | None = None, mag: np.ndarray | None = None,
+                 params: AttitudeParams | None = None, smoother: bool = False,
+                 full_cov: bool = False) -> AttitudeResult:
+    """Run the attitude EKF (and optionally the RTS smoother) over whole stamped streams."""
+    p = params if params is not None else AttitudeParams()
+    tg, g = _as_stream(t_gyr_ns, gyr, "gyro")
+    ta, a = _as_stream(t_acc_ns, acc, "accelerometer")
+    tm, m = _as_stream(t_mag_ns, mag, "magnetometer")
+    if tg.size == 0 or ta.size == 0:
+        raise InputError("attitude filter needs gyro and accelerometer samples; got "
+                         f"{tg.size} gyro and {ta.size} accelerometer samples")
+    t0 = int(tg[0])
+    w_ns = int(p.init_window_s * 1e9)
+    sel_a = ta <= max(ta[0], t0) + w_ns
+    a0 = a[sel_a].mean(axis=0)
+    m0 = None
+    if p.use_mag and tm.size:
+        sel_m = tm <= max(tm[0], t0) + w_ns
+        if tm[0] <= t0 + w_ns:
+            m0 = m[sel_m].mean(axis=0)
+    if not np.all(np.isfinite(a0)) or (m0 is not None and not np.all(np.isfinite(m0))):
+        raise NumericalError("non-finite accelerometer/magnetometer samples in the "
+                             f"initialisation window (first {p.init_window_s} s)")
+    f = AttitudeFilter(p)
+    f.initialize(t0, a0, m0)
+    if m0 is None and p.use_mag:
+        assert f._state is not None
+        f._state.ist[ak.IST_MAG_REF] = 0  # take the reference at the first magnetometer sample
+    res = f.update(tg, g, ta, a, tm if p.use_mag else None, m if p.use_mag else None,
+                   full_cov=full_cov, _store=smoother)
+    if smoother:
+        store, slot, ns = f._last_store
+        n = tg.size
+        sq = np.full((n, 4), np.nan)
+        sb = np.full((n, 3), np.nan)
+        spd = np.full((n, 6), np.nan)
+        written = np.zeros(n, dtype=np.bool_)
+        bad = ak.rts_kernel(store, slot, ns, f.coeffs, sq, sb, spd, written)
+        if bad >= 0:
+            raise NumericalError(f"RTS smoother: predicted covariance not positive definite at "
+                                 f"step {bad}")
+        for arr in (sq, sb, spd):
+            _ffill_rows(arr, written)
+        res.q_smooth, res.bias_smooth, res.P_diag_smooth = sq, sb, spd
+    return res

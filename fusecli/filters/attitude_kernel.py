@@ -1,0 +1,820 @@
+"""Compiled kernels of the error-state attitude EKF (see :mod:`fusecli.filters.attitude`).
+
+Everything here is allocation-free scalar code over preallocated arrays, ``@njit(cache=True)``,
+and reaches its helpers as module-level globals so that numba's on-disk cache works (a jitted
+function passed as an argument is never cached). The equations are documented in
+:mod:`fusecli.filters.attitude`; this module only fixes the array layouts:
+
+state ``st`` (float64, ``ST_LEN``)
+    ``q`` (w, x, y, z) body-to-world at ``ST_Q``, gyro bias at ``ST_B``, covariance P (6×6,
+    row-major, order δθ_world(3), δb_g(3)) at ``ST_P``, magnetic reference (horizontal norm,
+    vertical component, world frame) at ``ST_MH``/``ST_MV``.
+integer state ``ist`` (int64, ``IST_LEN``)
+    time of the state [ns], start of the current acc/mag rejection run [ns] (−1: none),
+    magnetic-reference-valid flag, counters of rejected acc/mag updates.
+coefficients ``co`` (float64, ``CO_LEN``)
+    derived once from :class:`~fusecli.filters.attitude.AttitudeParams`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# ---- state layout --------------------------------------------------------------------------
+ST_Q = 0
+ST_B = 4
+ST_P = 7
+ST_MH = 43
+ST_MV = 44
+ST_LEN = 48
+
+IST_T = 0
+IST_ACC_REJ_START = 1
+IST_MAG_REJ_START = 2
+IST_MAG_REF = 3
+IST_N_ACC_REJ = 4
+IST_N_MAG_REJ = 5
+IST_LEN = 8
+
+# ---- coefficient layout --------------------------------------------------------------------
+CO_GYR_VAR = 0  # gyro noise PSD sigma_g^2 [rad^2/s]
+CO_BIAS_VAR = 1  # bias random-walk PSD sigma_b^2 [rad^2/s^3]
+CO_ACC_VAR = 2  # acc noise variance [(m/s^2)^2]
+CO_MAG_VAR = 3  # mag noise variance [uT^2]
+CO_G = 4  # gravity magnitude [m/s^2]
+CO_ACC_GATE = 5  # chi2 threshold, 3 dof (<= 0: gate off)
+CO_MAG_GATE = 6  # chi2 threshold, 3 dof (<= 0: gate off)
+CO_ACC_NORM_GAIN = 7  # adaptive R: sigma += (c_n * (|a| - g))^2
+CO_ACC_GYR_GAIN = 8  # adaptive R: sigma += (c_w * |w|)^2
+CO_ACC_MAX_REJ = 9  # [ns] after this long rejecting, accept again
+CO_MAG_MAX_REJ = 10  # [ns] after this long rejecting, re-reference the field and accept
+CO_USE_MAG = 11
+CO_MAG_HMIN = 12  # [uT] floor of the horizontal field used for the heading noise
+CO_MAG_TILT_LOCK = 13  # 1: magnetometer gain on tilt forced to zero
+CO_MAG_HEAD_VAR = 14  # [rad^2] extra heading noise (soft-iron residuals, declination wobble)
+CO_LEN = 16
+
+# ---- work array layout ---------------------------------------------------------------------
+W_R = 0  # 9: rotation matrix body->world
+W_H = 9  # 18: H (m x 6)
+W_PHT = 27  # 18: P H^T (6 x m)
+W_K = 45  # 18: K (6 x m)
+W_X = 63  # 36: (I - K H) P
+W_R_INNOV = 99  # 3: residual
+W_SINV = 102  # 9: S^-1
+W_RDIAG = 111  # 3: measurement noise variances
+W_LEN = 128
+
+STORE_LEN = 32  # q(4) b(3) P upper triangle(21) dt(1) w(3)
+
+# kernel status codes
+STATUS_OK = 0
+STATUS_GYR = 1
+STATUS_ACC = 2
+STATUS_MAG = 3
+
+
+@njit(cache=True, fastmath=False)
+def quat_to_rot(st: np.ndarray, o: int, W: np.ndarray) -> None:
+    """Write the body-to-world rotation matrix of quaternion st[o:o+4] into W[0:9]."""
+    w = st[o]
+    x = st[o + 1]
+    y = st[o + 2]
+    z = st[o + 3]
+    W[0] = 1.0 - 2.0 * (y * y + z * z)
+    W[1] = 2.0 * (x * y - w * z)
+    W[2] = 2.0 * (x * z + w * y)
+    W[3] = 2.0 * (x * y + w * z)
+    W[4] = 1.0 - 2.0 * (x * x + z * z)
+    W[5] = 2.0 * (y * z - w * x)
+    W[6] = 2.0 * (x * z - w * y)
+    W[7] = 2.0 * (y * z + w * x)
+    W[8] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True, fastmath=False)
+def quat_normalize(st: np.ndarray, o: int) -> None:
+    """Normalise st[o:o+4] in place."""
+    n = math.sqrt(st[o] ** 2 + st[o + 1] ** 2 + st[o + 2] ** 2 + st[o + 3] ** 2)
+    inv = 1.0 / n
+    st[o] *= inv
+    st[o + 1] *= inv
+    st[o + 2] *= inv
+    st[o + 3] *= inv
+
+
+@njit(cache=True, fastmath=False)
+def quat_mul_right_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
+    """q <- q ⊗ Exp(v) (rotation vector v in the body frame), closed form stable as |v|->0."""
+    a2 = vx * vx + vy * vy + vz * vz
+    if a2 < 1e-8:
+        c = 1.0 - a2 / 8.0
+        s = 0.5 - a2 / 48.0
+    else:
+        a = math.sqrt(a2)
+        c = math.cos(0.5 * a)
+        s = math.sin(0.5 * a) / a
+    bx = s * vx
+    by = s * vy
+    bz = s * vz
+    aw = st[o]
+    ax = st[o + 1]
+    ay = st[o + 2]
+    az = st[o + 3]
+    st[o] = aw * c - ax * bx - ay * by - az * bz
+    st[o + 1] = aw * bx + ax * c + ay * bz - az * by
+    st[o + 2] = aw * by - ax * bz + ay * c + az * bx
+    st[o + 3] = aw * bz + ax * by - ay * bx + az * c
+    quat_normalize(st, o)
+
+
+@njit(cache=True, fastmath=False)
+def quat_mul_left_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
+    """q <- Exp(v) ⊗ q (rotation vector v in the world frame), closed form stable as |v|->0."""
+    a2 = vx * vx + vy * vy + vz * vz
+    if a2 < 1e-8:
+        c = 1.0 - a2 / 8.0
+        s = 0.5 - a2 / 48.0
+    else:
+        a = math.sqrt(a2)
+        c = math.cos(0.5 * a)
+        s = math.sin(0.5 * a) / a
+    ax = s * vx
+    ay = s * vy
+    az = s * vz
+    bw = st[o]
+    bx = st[o + 1]
+    by = st[o + 2]
+    bz = st[o + 3]
+    st[o] = c * bw - ax * bx - ay * by - az * bz
+    st[o + 1] = c * bx + ax * bw + ay * bz - az * by
+    st[o + 2] = c * by - ax * bz + ay * bw + az * bx
+    st[o + 3] = c * bz + ax * by - ay * bx + az * bw
+    quat_normalize(st, o)
+
+
+@njit(cache=True, fastmath=False)
+def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: float, w2: float,
+              dt: float) -> None:
+    """Time update over dt [s] with gyro rate w (held over the interval), nominal and P."""
+    # error-state transition Phi = [[I, G], [0, I]], G = -R(q) dt  (world-frame attitude error)
+    quat_to_rot(st, ST_Q, W)
+    P = st
+    p = ST_P
+    g00 = -W[0] * dt
+    g01 = -W[1] * dt
+    g02 = -W[2] * dt
+    g10 = -W[3] * dt
+    g11 = -W[4] * dt
+    g12 = -W[5] * dt
+    g20 = -W[6] * dt
+    g21 = -W[7] * dt
+    g22 = -W[8] * dt
+    # B = P_bb, C = P_theta,b
+    b00 = P[p + 21]
+    b01 = P[p + 22]
+    b02 = P[p + 23]
+    b11 = P[p + 28]
+    b12 = P[p + 29]
+    b22 = P[p + 35]
+    c00 = P[p + 3]
+    c01 = P[p + 4]
+    c02 = P[p + 5]
+    c10 = P[p + 9]
+    c11 = P[p + 10]
+    c12 = P[p + 11]
+    c20 = P[p + 15]
+    c21 = P[p + 16]
+    c22 = P[p + 17]
+    # GB = G B
+    gb00 = g00 * b00 + g01 * b01 + g02 * b02
+    gb01 = g00 * b01 + g01 * b11 + g02 * b12
+    gb02 = g00 * b02 + g01 * b12 + g02 * b22
+    gb10 = g10 * b00 + g11 * b01 + g12 * b02
+    gb11 = g10 * b01 + g11 * b11 + g12 * b12
+    gb12 = g10 * b02 + g11 * b12 + g12 * b22
+    gb20 = g20 * b00 + g21 * b01 + g22 * b02
+    gb21 = g20 * b01 + g21 * b11 + g22 * b12
+    gb22 = g20 * b02 + g21 * b12 + g22 * b22
+    # T = G C^T
+    t00 = g00 * c00 + g01 * c01 + g02 * c02
+    t01 = g00 * c10 + g01 * c11 + g02 * c12
+    t02 = g00 * c20 + g01 * c21 + g02 * c22
+    t10 = g10 * c00 + g11 * c01 + g12 * c02
+    t11 = g10 * c10 + g11 * c11 + g12 * c12
+    t12 = g10 * c20 + g11 * c21 + g12 * c22
+    t20 = g20 * c00 + g21 * c01 + g22 * c02
+    t21 = g20 * c10 + g21 * c11 + g22 * c12
+    t22 = g20 * c20 + g21 * c21 + g22 * c22
+    qg = co[CO_GYR_VAR] * dt
+    qb = co[CO_BIAS_VAR] * dt
+    # A' = A + T + T^T + GB G^T + Q_theta
+    a00 = P[p + 0] + 2.0 * t00 + (gb00 * g00 + gb01 * g01 + gb02 * g02) + qg
+    a01 = P[p + 1] + t01 + t10 + (gb00 * g10 + gb01 * g11 + gb02 * g12)
+    a02 = P[p + 2] + t02 + t20 + (gb00 * g20 + gb01 * g21 + gb02 * g22)
+    a11 = P[p + 7] + 2.0 * t11 + (gb10 * g10 + gb11 * g11 + gb12 * g12) + qg
+    a12 = P[p + 8] + t12 + t21 + (gb10 * g20 + gb11 * g21 + gb12 * g22)
+    a22 = P[p + 14] + 2.0 * t22 + (gb20 * g20 + gb21 * g21 + gb22 * g22) + qg
+    P[p + 0] = a00
+    P[p + 1] = a01
+    P[p + 2] = a02
+    P[p + 6] = a01
+    P[p + 7] = a11
+    P[p + 8] = a12
+    P[p + 12] = a02
+    P[p + 13] = a12
+    P[p + 14] = a22
+    # C' = C + G B
+    c00 += gb00
+    c01 += gb01
+    c02 += gb02
+    c10 += gb10
+    c11 += gb11
+    c12 += gb12
+    c20 += gb20
+    c21 += gb21
+    c22 += gb22
+    P[p + 3] = c00
+    P[p + 4] = c01
+    P[p + 5] = c02
+    P[p + 9] = c10
+    P[p + 10] = c11
+    P[p + 11] = c12
+    P[p + 15] = c20
+    P[p + 16] = c21
+    P[p + 17] = c22
+    P[p + 18] = c00
+    P[p + 19] = c10
+    P[p + 20] = c20
+    P[p + 24] = c01
+    P[p + 25] = c11
+    P[p + 26] = c21
+    P[p + 30] = c02
+    P[p + 31] = c12
+    P[p + 32] = c22
+    # B' = B + Q_b
+    P[p + 21] = b00 + qb
+    P[p + 28] = b11 + qb
+    P[p + 35] = b22 + qb
+    # nominal: q <- q ⊗ Exp((w - b) dt)
+    quat_mul_right_exp(st, ST_Q, (w0 - st[ST_B]) * dt, (w1 - st[ST_B + 1]) * dt,
+                       (w2 - st[ST_B + 2]) * dt)
+
+
+@njit(cache=True, fastmath=False)
+def innovation(st: np.ndarray, W: np.ndarray, m: int) -> float:
+    """P H^T, S^-1 and the NIS r^T S^-1 r for an m-row (m <= 3) measurement in W."""
+    p = ST_P
+    for i in range(6):
+        for a in range(m):
+            s = 0.0
+            for j in range(6):
+                s += st[p + 6 * i + j] * W[W_H + 6 * a + j]
+            W[W_PHT + 3 * i + a] = s
+    # S = H P H^T + R (symmetric), stored in a local 3x3
+    s00 = 0.0
+    s01 = 0.0
+    s02 = 0.0
+    s11 = 0.0
+    s12 = 0.0
+    s22 = 0.0
+    for j in range(6):
+        h0 = W[W_H + j]
+        s00 += h0 * W[W_PHT + 3 * j]
+        if m > 1:
+            h1 = W[W_H + 6 + j]
+            s01 += h0 * W[W_PHT + 3 * j + 1]
+            s11 += h1 * W[W_PHT + 3 * j + 1]
+            if m > 2:
+                h2 = W[W_H + 12 + j]
+                s02 += h0 * W[W_PHT + 3 * j + 2]
+                s12 += h1 * W[W_PHT + 3 * j + 2]
+                s22 += h2 * W[W_PHT + 3 * j + 2]
+    s00 += W[W_RDIAG]
+    r0 = W[W_R_INNOV]
+    if m == 1:
+        W[W_SINV] = 1.0 / s00
+        return r0 * r0 * W[W_SINV]
+    s11 += W[W_RDIAG + 1]
+    r1 = W[W_R_INNOV + 1]
+    if m == 2:
+        det = s00 * s11 - s01 * s01
+        i00 = s11 / det
+        i01 = -s01 / det
+        i11 = s00 / det
+        W[W_SINV] = i00
+        W[W_SINV + 1] = i01
+        W[W_SINV + 3] = i01
+        W[W_SINV + 4] = i11
+        return r0 * r0 * i00 + 2.0 * r0 * r1 * i01 + r1 * r1 * i11
+    s22 += W[W_RDIAG + 2]
+    r2 = W[W_R_INNOV + 2]
+    return inv3_sym_quad(W, s00, s01, s02, s11, s12, s22, r0, r1, r2)
+
+
+@njit(cache=True, fastmath=False)
+def inv3_sym_quad(W: np.ndarray, s00: float, s01: float, s02: float, s11: float, s12: float,
+                  s22: float, r0: float, r1: float, r2: float) -> float:
+    """Closed-form inverse of a symmetric 3x3 into W[W_SINV:+9]; return r^T S^-1 r."""
+    k00 = s11 * s22 - s12 * s12
+    k01 = s02 * s12 - s01 * s22
+    k02 = s01 * s12 - s02 * s11
+    k11 = s00 * s22 - s02 * s02
+    k12 = s01 * s02 - s00 * s12
+    k22 = s00 * s11 - s01 * s01
+    det = s00 * k00 + s01 * k01 + s02 * k02
+    inv = 1.0 / det
+    i00 = k00 * inv
+    i01 = k01 * inv
+    i02 = k02 * inv
+    i11 = k11 * inv
+    i12 = k12 * inv
+    i22 = k22 * inv
+    W[W_SINV] = i00
+    W[W_SINV + 1] = i01
+    W[W_SINV + 2] = i02
+    W[W_SINV + 3] = i01
+    W[W_SINV + 4] = i11
+    W[W_SINV + 5] = i12
+    W[W_SINV + 6] = i02
+    W[W_SINV + 7] = i12
+    W[W_SINV + 8] = i22
+    return (r0 * (i00 * r0 + i01 * r1 + i02 * r2) + r1 * (i01 * r0 + i11 * r1 + i12 * r2)
+            + r2 * (i02 * r0 + i12 * r1 + i22 * r2))
+
+
+@njit(cache=True, fastmath=False)
+def apply_update(st: np.ndarray, W: np.ndarray, m: int, lock_tilt: bool) -> None:
+    """Gain, error-state correction and Joseph-form covariance update after innovation()."""
+    p = ST_P
+    for i in range(6):
+        for a in range(m):
+            s = 0.0
+            for c in range(m):
+                s += W[W_PHT + 3 * i + c] * W[W_SINV + 3 * c + a]
+            W[W_K + 3 * i + a] = s
+    if lock_tilt:
+        for a in range(m):
+            W[W_K + a] = 0.0
+            W[W_K + 3 + a] = 0.0
+    # X = (I - K H) P = P - K (P H^T)^T
+    for i in range(6):
+        for j in range(6):
+            s = st[p + 6 * i + j]
+            for a in range(m):
+                s -= W[W_K + 3 * i + a] * W[W_PHT + 3 * j + a]
+            W[W_X + 6 * i + j] = s
+    # XHt = X H^T reuse the PHt slot (no longer needed)
+    for i in range(6):
+        for a in range(m):
+            s = 0.0
+            for j in range(6):
+                s += W[W_X + 6 * i + j] * W[W_H + 6 * a + j]
+            W[W_PHT + 3 * i + a] = s
+    # P = X - XHt K^T + K R K^T, symmetrised
+    for i in range(6):
+        for j in range(i, 6):
+            s1 = W[W_X + 6 * i + j]
+            s2 = W[W_X + 6 * j + i]
+            kk = 0.0
+            for a in range(m):
+                s1 -= W[W_PHT + 3 * i + a] * W[W_K + 3 * j + a]
+                s2 -= W[W_PHT + 3 * j + a] * W[W_K + 3 * i + a]
+                kk += W[W_RDIAG + a] * W[W_K + 3 * i + a] * W[W_K + 3 * j + a]
+            v = 0.5 * (s1 + s2) + kk
+            st[p + 6 * i + j] = v
+            st[p + 6 * j + i] = v
+    # error state dx = K r, injected into the nominal state
+    dx0 = 0.0
+    dx1 = 0.0
+    dx2 = 0.0
+    for a in range(m):
+        r = W[W_R_INNOV + a]
+        dx0 += W[W_K + a] * r
+        dx1 += W[W_K + 3 + a] * r
+        dx2 += W[W_K + 6 + a] * r
+        st[ST_B] += W[W_K + 9 + a] * r
+        st[ST_B + 1] += W[W_K + 12 + a] * r
+        st[ST_B + 2] += W[W_K + 15 + a] * r
+    quat_mul_left_exp(st, ST_Q, dx0, dx1, dx2)
+
+
+@njit(cache=True, fastmath=False)
+def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
+               ax: float, ay: float, az: float, w2: float) -> tuple[float, bool]:
+    """Accelerometer (gravity-direction) update with adaptive R and a chi2 gate."""
+    quat_to_rot(st, ST_Q, W)
+    g = co[CO_G]
+    fx = W[0] * ax + W[1] * ay + W[2] * az
+    fy = W[3] * ax + W[4] * ay + W[5] * az
+    fz = W[6] * ax + W[7] * ay + W[8] * az
+    an = math.sqrt(ax * ax + ay * ay + az * az)
+    dn = co[CO_ACC_NORM_GAIN] * (an - g)
+    var = co[CO_ACC_VAR] + dn * dn + co[CO_ACC_GYR_GAIN] ** 2 * w2
+    for j in range(12):
+        W[W_H + j] = 0.0
+    # world-frame residual r = R y - (0,0,g) = [e]x dtheta: r_x = -g dth_y, r_y = g dth_x
+    W[W_H + 1] = -g
+    W[W_H + 6] = g
+    W[W_R_INNOV] = fx
+    W[W_R_INNOV + 1] = fy
+    W[W_RDIAG] = var
+    W[W_RDIAG + 1] = var
+    rz = fz - g
+    nis = innovation(st, W, 2) + rz * rz / var
+    gate = co[CO_ACC_GATE]
+    if gate > 0.0 and nis > gate:
+        start = ist[IST_ACC_REJ_START]
+        if start < 0:
+            ist[IST_ACC_REJ_START] = t
+            start = t
+        if t - start <= co[CO_ACC_MAX_REJ]:
+            ist[IST_N_ACC_REJ] += 1
+            return nis, False
+    ist[IST_ACC_REJ_START] = -1
+    apply_update(st, W, 2, False)
+    return nis, True
+
+
+@njit(cache=True, fastmath=False)
+def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
+               mx: float, my: float, mz: float) -> tuple[float, bool]:
+    """Magnetometer: 3-D chi2 gate against the field reference, then heading-only update."""
+    quat_to_rot(st, ST_Q, W)
+    vx = W[0] * mx + W[1] * my + W[2] * mz
+    vy = W[3] * mx + W[4] * my + W[5] * mz
+    vz = W[6] * mx + W[7] * my + W[8] * mz
+    h2 = vx * vx + vy * vy
+    h = math.sqrt(h2)
+    gate = co[CO_MAG_GATE]
+    if ist[IST_MAG_REF] == 0:
+        # first field seen after an initialisation without magnetometer: it is the reference
+        st[ST_MH] = h
+        st[ST_MV] = vz
+        ist[IST_MAG_REF] = 1
+        gate = 0.0
+    mh = st[ST_MH]
+    mv = st[ST_MV]
+    mvar = co[CO_MAG_VAR]
+    nis = math.nan
+    if gate > 0.0:
+        # world-frame residual r = R y - m_ref = [m_ref]x dtheta + noise, m_ref = (0, mh, mv)
+        # [m]x = [[0, -mv, mh], [mv, 0, 0], [-mh, 0, 0]]
+        for j in range(18):
+            W[W_H + j] = 0.0
+        W[W_H + 1] = -mv
+        W[W_H + 2] = mh
+        W[W_H + 6] = mv
+        W[W_H + 12] = -mh
+        W[W_R_INNOV] = vx
+        W[W_R_INNOV + 1] = vy - mh
+        W[W_R_INNOV + 2] = vz - mv
+        W[W_RDIAG] = mvar
+        W[W_RDIAG + 1] = mvar
+        W[W_RDIAG + 2] = mvar
+        nis = innovation(st, W, 3)
+        if nis > gate:
+            start = ist[IST_MAG_REJ_START]
+            if start < 0:
+                ist[IST_MAG_REJ_START] = t
+                start = t
+            if t - start <= co[CO_MAG_MAX_REJ]:
+                ist[IST_N_MAG_REJ] += 1
+                return nis, False
+            # rejected for too long: the field itself changed, take the new one as reference
+            st[ST_MH] = h
+            st[ST_MV] = vz
+    ist[IST_MAG_REJ_START] = -1
+    # heading-only update: r = angle(ref) - angle(meas) in the horizontal plane, ref along +y
+    r = 0.5 * math.pi - math.atan2(vy, vx)
+    if r > math.pi:
+        r -= 2.0 * math.pi
+    elif r < -math.pi:
+        r += 2.0 * math.pi
+    hh = max(h, co[CO_MAG_HMIN])
+    inv_h2 = 1.0 / (hh * hh)
+    for j in range(6):
+        W[W_H + j] = 0.0
+    W[W_H] = -vz * vx * inv_h2
+    W[W_H + 1] = -vz * vy * inv_h2
+    W[W_H + 2] = 1.0
+    W[W_R_INNOV] = r
+    W[W_RDIAG] = mvar * inv_h2 + co[CO_MAG_HEAD_VAR]
+    innovation(st, W, 1)
+    apply_update(st, W, 1, co[CO_MAG_TILT_LOCK] > 0.5)
+    return nis, True
+
+
+@njit(cache=True, fastmath=False)
+def _finite(st: np.ndarray) -> bool:
+    """True if q, b and diag(P) are finite."""
+    s = st[0] + st[1] + st[2] + st[3] + st[4] + st[5] + st[6]
+    s += st[ST_P] + st[ST_P + 7] + st[ST_P + 14] + st[ST_P + 21] + st[ST_P + 28] + st[ST_P + 35]
+    return s - s == 0.0
+
+
+@njit(cache=True, fastmath=False)
+def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
+               out_pd: np.ndarray) -> None:
+    """Copy q, b, diag(P) into output row k."""
+    for j in range(4):
+        out_q[k, j] = st[ST_Q + j]
+    for j in range(3):
+        out_b[k, j] = st[ST_B + j]
+    for j in range(6):
+        out_pd[k, j] = st[ST_P + 7 * j]
+
+
+@njit(cache=True, fastmath=False)
+def _store_row(st: np.ndarray, store: np.ndarray, j: int, dt: float, w0: float, w1: float,
+               w2: float) -> None:
+    """Save the filtered state (before a propagation) for the smoother."""
+    for c in range(7):
+        store[j, c] = st[c]
+    c = 7
+    for a in range(6):
+        for b in range(a, 6):
+            store[j, c] = st[ST_P + 6 * a + b]
+            c += 1
+    store[j, 28] = dt
+    store[j, 29] = w0
+    store[j, 30] = w1
+    store[j, 31] = w2
+
+
+@njit(cache=True, fastmath=False)
+def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.ndarray,
+               t_mag: np.ndarray, mag: np.ndarray, co: np.ndarray, st: np.ndarray,
+               ist: np.ndarray, W: np.ndarray, out_q: np.ndarray, out_b: np.ndarray,
+               out_pd: np.ndarray, out_P: np.ndarray, nis_acc: np.ndarray,
+               acc_ok: np.ndarray, nis_mag: np.ndarray,
+               mag_ok: np.ndarray, store: np.ndarray, store_slot: np.ndarray,
+               info: np.ndarray) -> None:
+    """Merge the three sorted streams on the fly and run the filter over them.
+
+    info (int64, 6) on return: status, stream index of the failing event, acc consumed, mag
+    consumed, smoother rows written, output slot of the last gyro sample.
+    Measurements stamped after the last gyro sample are left unconsumed (the caller keeps them
+    for the next chunk). On ties the order is gyro, acc, mag.
+    """
+    ng = t_gyr.shape[0]
+    na = t_acc.shape[0]
+    nm = t_mag.shape[0]
+    use_mag = co[CO_USE_MAG] > 0.5
+    do_store = store.shape[0] > 0
+    t_end = t_gyr[ng - 1] if ng > 0 else np.int64(-(2**62))
+    big = np.int64(2**62)
+    ig = 0
+    ia = 0
+    im = 0
+    ns = 0
+    info[0] = STATUS_OK
+    wlx = 0.0
+    wly = 0.0
+    wlz = 0.0
+    while True:
+        tg = t_gyr[ig] if ig < ng else big
+        ta = t_acc[ia] if (ia < na and t_acc[ia] <= t_end) else big
+        tm = t_mag[im] if (use_mag and im < nm and t_mag[im] <= t_end) else big
+        if tg == big and ta == big and tm == big:
+            break
+        if tg <= ta and tg <= tm:
+            t = tg
+            kind = 0
+        elif ta <= tm:
+            t = ta
+            kind = 1
+        else:
+            t = tm
+            kind = 2
+        tl = ist[IST_T]
+        if t > tl:
+            # propagate to t with the gyro sample that covers (t_last, t]: the next one
+            w0 = gyr[ig, 0]
+            w1 = gyr[ig, 1]
+            w2 = gyr[ig, 2]
+            dt = (t - tl) * 1e-9
+            if do_store:
+                slot = ig - 1 if (ig > 0 and t_gyr[ig - 1] == tl) else -1
+                _store_row(st, store, ns, dt, w0, w1, w2)
+                store_slot[ns] = slot
+                ns += 1
+            propagate(st, W, co, w0, w1, w2, dt)
+            ist[IST_T] = t
+            if not _finite(st):
+                info[0] = STATUS_GYR
+                info[1] = ig
+                break
+        if kind == 0:
+            wlx = gyr[ig, 0] - st[ST_B]
+            wly = gyr[ig, 1] - st[ST_B + 1]
+            wlz = gyr[ig, 2] - st[ST_B + 2]
+            ig += 1
+        elif kind == 1:
+            nis, ok = acc_update(st, ist, W, co, t, acc[ia, 0], acc[ia, 1], acc[ia, 2],
+                                 wlx * wlx + wly * wly + wlz * wlz)
+            nis_acc[ia] = nis
+            acc_ok[ia] = ok
+            ia += 1
+            if not _finite(st):
+                info[0] = STATUS_ACC
+                info[1] = ia - 1
+                break
+        else:
+            nis, ok = mag_update(st, ist, W, co, t, mag[im, 0], mag[im, 1], mag[im, 2])
+            nis_mag[im] = nis
+            mag_ok[im] = ok
+            im += 1
+            if not _finite(st):
+                info[0] = STATUS_MAG
+                info[1] = im - 1
+                break
+        if ig > 0 and t == t_gyr[ig - 1]:
+            _write_out(st, ig - 1, out_q, out_b, out_pd)
+            if out_P.shape[0] > 0:
+                for a in range(6):
+                    for b in range(6):
+                        out_P[ig - 1, a, b] = st[ST_P + 6 * a + b]
+    if do_store and info[0] == STATUS_OK:
+        _store_row(st, store, ns, 0.0, 0.0, 0.0, 0.0)
+        store_slot[ns] = ng - 1 if (ng > 0 and ist[IST_T] == t_gyr[ng - 1]) else -1
+        ns += 1
+    info[2] = ia
+    info[3] = im
+    info[4] = ns
+
+
+# ---- RTS smoother ----------------------------------------------------------------------------
+
+
+@njit(cache=True, fastmath=False)
+def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
+    """Unpack the upper-triangle covariance of smoother row j into the 6x6 array P."""
+    c = 7
+    for a in range(6):
+        for b in range(a, 6):
+            P[a, b] = store[j, c]
+            P[b, a] = store[j, c]
+            c += 1
+
+
+@njit(cache=True, fastmath=False)
+def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
+    """Solve A X = B in place (X -> B) for SPD 6x6 A by Cholesky; False if not PD."""
+    for i in range(6):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if s <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    for c in range(6):
+        for i in range(6):
+            s = B[i, c]
+            for k in range(i):
+                s -= L[i, k] * B[k, c]
+            B[i, c] = s / L[i, i]
+        for i in range(5, -1, -1):
+            s = B[i, c]
+            for k in range(i + 1, 6):
+                s -= L[k, i] * B[k, c]
+            B[i, c] = s / L[i, i]
+    return True
+
+
+@njit(cache=True, fastmath=False)
+def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarray,
+               sm_q: np.ndarray, sm_b: np.ndarray, sm_pd: np.ndarray,
+               written: np.ndarray) -> int:
+    """Rauch–Tung–Striebel backward pass in the error state; returns the failing row or -1.
+
+    For each stored propagation step j (filtered state x_f, P_f before it, gyro w, dt):
+    x_p = f(x_f), P_p = Phi P_f Phi^T + Q, C = P_f Phi^T P_p^-1,
+    dx = [Log(q_s ⊗ q_p^-1); b_s - b_p], x_s = x_f ⊞ C dx, P_s = P_f + C (P_s' - P_p) C^T.
+    """
+    st = np.zeros(ST_LEN)
+    W = np.zeros(W_LEN)
+    Pf = np.zeros((6, 6))
+    Pp = np.zeros((6, 6))
+    Ps = np.zeros((6, 6))
+    M = np.zeros((6, 6))
+    D = np.zeros((6, 6))
+    L = np.zeros((6, 6))
+    qs = np.zeros(4)
+    bs = np.zeros(3)
+    g = np.zeros(9)
+    dx = np.zeros(6)
+    corr = np.zeros(6)
+    j = ns - 1
+    for c in range(4):
+        qs[c] = store[j, c]
+    for c in range(3):
+        bs[c] = store[j, 4 + c]
+    _load_P(store, j, Ps)
+    slot = store_slot[j]
+    if slot >= 0:
+        for c in range(4):
+            sm_q[slot, c] = qs[c]
+        for c in range(3):
+            sm_b[slot, c] = bs[c]
+        for c in range(6):
+            sm_pd[slot, c] = Ps[c, c]
+        written[slot] = True
+    for j in range(ns - 2, -1, -1):
+        # recompute the prediction exactly as the forward pass did
+        for c in range(7):
+            st[c] = store[j, c]
+        _load_P(store, j, Pf)
+        for a in range(6):
+            for b in range(6):
+                st[ST_P + 6 * a + b] = Pf[a, b]
+        dt = store[j, 28]
+        quat_to_rot(st, ST_Q, W)
+        for c in range(9):
+            g[c] = -W[c] * dt
+        propagate(st, W, co, store[j, 29], store[j, 30], store[j, 31], dt)
+        for a in range(6):
+            for b in range(6):
+                Pp[a, b] = st[ST_P + 6 * a + b]
+        # M = Phi P_f  (Phi = [[I, G], [0, I]]) ; C^T = P_p^-1 Phi P_f
+        for a in range(6):
+            for b in range(6):
+                M[a, b] = Pf[a, b]
+        for a in range(3):
+            for b in range(6):
+                s = 0.0
+                for k in range(3):
+                    s += g[3 * a + k] * Pf[3 + k, b]
+                M[a, b] += s
+        if not _chol_solve6(Pp, M, L):
+            return j
+        # M now holds C^T ; dx = smoothed(j+1) minus predicted
+        # Log(q_s ⊗ q_p^-1)
+        pw = st[0]
+        px = -st[1]
+        py = -st[2]
+        pz = -st[3]
+        ew = qs[0] * pw - qs[1] * px - qs[2] * py - qs[3] * pz
+        ex = qs[0] * px + qs[1] * pw + qs[2] * pz - qs[3] * py
+        ey = qs[0] * py - qs[1] * pz + qs[2] * pw + qs[3] * px
+        ez = qs[0] * pz + qs[1] * py - qs[2] * px + qs[3] * pw
+        if ew < 0.0:
+            ew = -ew
+            ex = -ex
+            ey = -ey
+            ez = -ez
+        vn = math.sqrt(ex * ex + ey * ey + ez * ez)
+        f = 2.0 if vn < 1e-12 else 2.0 * math.atan2(vn, ew) / vn
+        dx[0] = f * ex
+        dx[1] = f * ey
+        dx[2] = f * ez
+        dx[3] = bs[0] - st[4]
+        dx[4] = bs[1] - st[5]
+        dx[5] = bs[2] - st[6]
+        # corr = C dx
+        for a in range(6):
+            s = 0.0
+            for k in range(6):
+                s += M[k, a] * dx[k]
+            corr[a] = s
+        # P_s,j = P_f + C (P_s - P_p) C^T
+        for a in range(6):
+            for b in range(6):
+                D[a, b] = Ps[a, b] - Pp[a, b]
+        for a in range(6):
+            for b in range(6):
+                s = 0.0
+                for k in range(6):
+                    s += D[a, k] * M[k, b]
+                L[a, b] = s  # (Ps - Pp) C^T
+        for a in range(6):
+            for b in range(a, 6):
+                s = Pf[a, b]
+                for k in range(6):
+                    s += M[k, a] * L[k, b]
+                Ps[a, b] = s
+                Ps[b, a] = s
+        for c in range(7):
+            st[c] = store[j, c]
+        quat_mul_left_exp(st, ST_Q, corr[0], corr[1], corr[2])
+        for c in range(4):
+            qs[c] = st[c]
+        for c in range(3):
+            bs[c] = st[4 + c] + corr[3 + c]
+        slot = store_slot[j]
+        if slot >= 0:
+            for c in range(4):
+                sm_q[slot, c] = qs[c]
+            for c in range(3):
+                sm_b[slot, c] = bs[c]
+            for c in range(6):
+                sm_pd[slot, c] = Ps[c, c]
+            written[slot] = True
+    return -1

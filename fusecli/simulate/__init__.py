@@ -1,0 +1,1 @@
+"""Simulators producing sensor logs with known truth (for tests, benchmarks and sample logs)."""
