@@ -1,0 +1,218 @@
+"""Write a SensorLog as a ROS 2 MCAP file (profile ros2, CDR messages, ros2msg schemas).
+
+=========  ==============================  ==========================================
+stream     message type                    default topic
+=========  ==============================  ==========================================
+acc, gyr,  sensor_msgs/msg/Imu             /imu/data: one message per stamp; parts a
+ori                                        stamp lacks get covariance[0] = -1
+mag        sensor_msgs/msg/MagneticField   /imu/mag (uT -> T)
+wheels     sensor_msgs/msg/JointState      /joint_states (name = components, velocity)
+gnss       sensor_msgs/msg/NavSatFix       /fix (lat lon [alt], status FIX)
+odom       nav_msgs/msg/Odometry           /odom
+speed      geometry_msgs/msg/TwistStamped  /speed (twist.linear.x)
+twist      geometry_msgs/msg/TwistStamped  /twist
+=========  ==============================  ==========================================
+
+``topics`` maps stream names (or ``imu`` for the merged Imu) to other topics. A stream named
+``acc@/imu2/data`` goes to that topic. Messages are built column-wise: one template message per
+channel is serialised, then copied N times and filled at the leaf offsets. The file is written to
+a temporary name beside the target and renamed at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType, Writer
+
+from fusecli.errors import InputError
+from fusecli.io.cdr import encode, parse_msgdef, walk
+from fusecli.io.mcap_plan import base_name
+from fusecli.io.ros2_msgs import schema_text
+from fusecli.log import SensorLog, Stream
+
+_LOG = logging.getLogger(__name__)
+_TOPICS = {"imu": "/imu/data", "mag": "/imu/mag", "wheels": "/joint_states", "gnss": "/fix",
+           "odom": "/odom", "speed": "/speed", "twist": "/twist"}
+_IMU = {"ori": ("orientation", "wxyz"), "gyr": ("angular_velocity", "xyz"),
+        "acc": ("linear_acceleration", "xyz")}
+
+
+class _Msgs:
+    """N messages of one type built from a template: (N, L) bytes filled column-wise."""
+
+    def __init__(self, msgtype: str, n: int, template: dict):
+        self.msgtype = msgtype
+        self.text = schema_text(msgtype)
+        defs = parse_msgdef(msgtype, self.text)
+        data = encode(defs, msgtype, template)
+        self.layout = walk(data, defs, msgtype)
+        self.rows = np.tile(np.frombuffer(data, np.uint8), (n, 1))
+
+    def set(self, path: str, values: np.ndarray, index: int = 0) -> None:
+        """Fill one leaf (element ``index`` of an array leaf) in every message."""
+        leaf = self.layout.leaves[path]
+        size = int(leaf.kind[1])
+        off = leaf.offset + index * size
+        self.rows[:, off : off + size].view("<" + leaf.kind)[:, 0] = values
+
+    def stamps(self, t_ns: np.ndarray) -> None:
+        """Fill header.stamp from int64 ns."""
+        sec, nsec = np.divmod(np.asarray(t_ns, np.int64), 1_000_000_000)
+        self.set("header.stamp.sec", sec)
+        self.set("header.stamp.nanosec", nsec)
+
+
+def _header(frame: str) -> dict:
+    return {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame}
+
+
+def _imu(parts: dict[str, Stream]) -> tuple[np.ndarray, _Msgs]:
+    t = np.unique(np.concatenate([s.t_ns for s in parts.values()]))
+    frame = next(iter(parts.values())).frame
+    m = _Msgs("sensor_msgs/msg/Imu", len(t), {"header": _header(frame),
+                                              "orientation": {"w": 1.0}})
+    m.stamps(t)
+    for name, (field, comps) in _IMU.items():
+        cov = np.full(len(t), -1.0)
+        s = parts.get(name)
+        if s is not None:
+            idx = np.searchsorted(t, s.t_ns)
+            have = np.zeros(len(t), bool)
+            have[idx] = True
+            cov[have] = 0.0
+            for i, c in enumerate(comps):
+                col = np.zeros(len(t)) if c != "w" else np.ones(len(t))
+                col[idx] = s.values[:, i]
+                m.set(f"{field}.{c}", col)
+        m.set(f"{field}_covariance", cov)
+    return t, m
+
+
+def _simple(name: str, s: Stream) -> _Msgs:
+    base = base_name(name)
+    n = len(s)
+    v = s.values
+    if base == "mag":
+        m = _Msgs("sensor_msgs/msg/MagneticField", n, {"header": _header(s.frame)})
+        for i, c in enumerate("xyz"):
+            m.set(f"magnetic_field.{c}", v[:, i] * 1e-6)
+    elif base == "wheels":
+        k = v.shape[1]
+        m = _Msgs("sensor_msgs/msg/JointState", n, {"header": _header(s.frame),
+                                                    "name": list(s.components),
+                                                    "velocity": [0.0] * k})
+        for i in range(k):
+            m.set("velocity", v[:, i], i)
+    elif base == "gnss":
+        if s.components[:2] != ("lat", "lon"):
+            raise InputError(f"stream {name!r} has components {s.components}; NavSatFix needs "
+                             "lat lon [alt]", hint="convert local positions to lat/lon first")
+        m = _Msgs("sensor_msgs/msg/NavSatFix", n, {"header": _header(s.frame),
+                                                   "status": {"status": 0, "service": 1}})
+        for i, f in enumerate(("latitude", "longitude", "altitude")[: v.shape[1]]):
+            m.set(f, v[:, i])
+    elif base == "odom":
+        m = _Msgs("nav_msgs/msg/Odometry", n, {"header": _header("odom"),
+                                               "child_frame_id": "base_link"})
+        paths = {"x": "pose.pose.position.x", "y": "pose.pose.position.y",
+                 "z": "pose.pose.position.z", "qw": "pose.pose.orientation.w",
+                 "qx": "pose.pose.orientation.x", "qy": "pose.pose.orientation.y",
+                 "qz": "pose.pose.orientation.z", "vx": "twist.twist.linear.x",
+                 "vy": "twist.twist.linear.y", "vz": "twist.twist.linear.z",
+                 "wx": "twist.twist.angular.x", "wy": "twist.twist.angular.y",
+                 "wz": "twist.twist.angular.z"}
+        m.set("pose.pose.orientation.w", np.ones(n))
+        for i, c in enumerate(s.components):
+            if c in paths:
+                m.set(paths[c], v[:, i])
+    elif base in ("speed", "twist"):
+        m = _Msgs("geometry_msgs/msg/TwistStamped", n, {"header": _header(s.frame)})
+        paths = {"v": "twist.linear.x", "vx": "twist.linear.x", "vy": "twist.linear.y",
+                 "vz": "twist.linear.z", "wx": "twist.angular.x", "wy": "twist.angular.y",
+                 "wz": "twist.angular.z"}
+        for i, c in enumerate(s.components):
+            if c in paths:
+                m.set(paths[c], v[:, i])
+    else:
+        raise KeyError(base)
+    m.stamps(s.t_ns)
+    return m
+
+
+def _topic(name: str, key: str, topics: dict) -> str:
+    if name in topics:
+        return str(topics[name])
+    if "@" in name:
+        return name.split("@", 1)[1]
+    return str(topics.get(key, _TOPICS[key]))
+
+
+def _channels(log: SensorLog, topics: dict) -> list[tuple[str, np.ndarray, _Msgs]]:
+    out: list[tuple[str, np.ndarray, _Msgs]] = []
+    imu: dict[str, dict[str, Stream]] = {}
+    skipped = []
+    for name, s in log.items():
+        base = base_name(name)
+        if len(s) == 0:
+            continue
+        if base in _IMU:
+            topic = topics.get(name) or (name.split("@", 1)[1] if "@" in name
+                                         else topics.get("imu", _TOPICS["imu"]))
+            imu.setdefault(str(topic), {})[base] = s
+        elif base in _TOPICS:
+            out.append((_topic(name, base, topics), s.t_ns, _simple(name, s)))
+        else:
+            skipped.append(name)
+    for topic, parts in imu.items():
+        t, m = _imu(parts)
+        out.insert(0, (topic, t, m))
+    if skipped:
+        _LOG.warning("write_mcap: streams without a ROS 2 message type skipped: %s",
+                     ", ".join(skipped))
+    return out
+
+
+def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None) -> None:
+    """Write the log's streams as ROS 2 messages to an MCAP file (atomically)."""
+    path = Path(path)
+    chans = _channels(log, dict(topics or {}))
+    if not chans:
+        raise InputError("nothing to write: no stream has a ROS 2 message type",
+                         where=str(path), hint="streams written: acc gyr ori mag wheels gnss "
+                                               "odom speed twist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            w = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+            w.start(profile="ros2", library="fuse")
+            schema_ids: dict[str, int] = {}
+            cids = []
+            for topic, _, m in chans:
+                if m.msgtype not in schema_ids:
+                    schema_ids[m.msgtype] = w.register_schema(m.msgtype, "ros2msg",
+                                                              m.text.encode())
+                cids.append(w.register_channel(topic, "cdr", schema_ids[m.msgtype],
+                                               {"offered_qos_profiles": ""}))
+            t_all = np.concatenate([t for _, t, _ in chans])
+            ch_all = np.concatenate([np.full(len(t), i) for i, (_, t, _) in enumerate(chans)])
+            row_all = np.concatenate([np.arange(len(t)) for _, t, _ in chans])
+            order = np.argsort(t_all, kind="stable")
+            seq = [0] * len(chans)
+            rows = [m.rows for _, _, m in chans]
+            for t, c, r in zip(t_all[order].tolist(), ch_all[order].tolist(),
+                               row_all[order].tolist(), strict=True):
+                w.add_message(cids[c], t, rows[c][r].tobytes(), t, seq[c])
+                seq[c] += 1
+            w.finish()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
