@@ -22,7 +22,14 @@ from fusecli.io.csv_reader import (
     read_mapped_csv,
 )
 from fusecli.io.sfapp import looks_like_sfapp, read_sfapp
-from fusecli.io.table import _header_names, read_bytes, sniff_delimiter
+from fusecli.io.table import (
+    HEAD_BYTES,
+    _header_names,
+    is_blank,
+    read_bytes,
+    read_head,
+    sniff_delimiter,
+)
 from fusecli.log import SensorLog
 from fusecli.yamlio import YDict, load_yaml, where
 
@@ -86,8 +93,7 @@ def _read_mapped(paths: list[str | Path], section: YDict, stdin: Any) -> SensorL
         if not p.exists():
             raise InputError("file not found", where=str(p), hint="check the path")
     for path, entry in match_files(real, entries):
-        data, source = read_bytes(path)
-        log.merge(read_mapped_csv(data, source, entry, section))
+        log.merge(read_mapped_csv(path, str(path), entry, section))
     return log
 
 
@@ -100,19 +106,25 @@ def _read_one(path: str | Path, fmt: str, section: YDict | None, stdin: Any) -> 
         from fusecli.io.mcap_reader import read_mcap
 
         return read_mcap(p, section)
-    data, source = read_bytes(path, stdin=stdin)
-    if fmt == "sfapp" or (fmt == "auto" and looks_like_sfapp(data)):
-        return read_sfapp(data, source)
-    if data.startswith(MCAP_MAGIC):
+    if str(path) == "-":
+        data, source = read_bytes(path, stdin=stdin)
+        head: bytes = data[:HEAD_BYTES]
+        body: bytes | Path = data
+    else:
+        head, source = read_head(p), str(p)
+        body = p
+    if fmt == "sfapp" or (fmt == "auto" and looks_like_sfapp(head)):
+        return read_sfapp(body if isinstance(body, bytes) else read_bytes(p)[0], source)
+    if head.startswith(MCAP_MAGIC):
         raise InputError("MCAP data on stdin is not supported", where=source,
                          hint="pass the .mcap file by name")
     if fmt == "canonical":
-        return read_canonical_csv(data, source)
-    if not data.strip():
+        return read_canonical_csv(body, source)
+    if is_blank(head):
         raise InputError("the file is empty", where=source, hint="record some data first")
-    header = _peek_header(data)
+    header = _peek_header(head)
     if is_canonical_header(header):
-        return read_canonical_csv(data, source)
+        return read_canonical_csv(body, source)
     raise InputError(
         "unknown log layout",
         where=source,
@@ -135,5 +147,5 @@ def _peek_header(data: bytes) -> list[str]:
     """Names in the first line of a text table (empty when there is none)."""
     if not data.strip():
         return []
-    first = data.lstrip()[: 1 << 16]
+    first = data.lstrip()
     return [n for n in _header_names(first, sniff_delimiter(first), 0) if n]

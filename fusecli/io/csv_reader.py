@@ -76,7 +76,7 @@ def canonical_stream_columns(names: list[str]) -> dict[str, list[tuple[str, str]
     return groups
 
 
-def read_canonical_csv(data: bytes, source: str) -> SensorLog:
+def read_canonical_csv(data: bytes | Path, source: str) -> SensorLog:
     """Parse a canonical wide CSV (SI units, empty cells = no sample) into a SensorLog."""
     table = read_table(data, source, delimiter=",", int_columns=("t_ns",))
     if not is_canonical_header(table.names):
@@ -161,7 +161,7 @@ def _entry_for(path: Path, entries: list[YDict]) -> YDict | None:
     return None
 
 
-def read_mapped_csv(data: bytes, source: str, entry: YDict, defaults: YDict) -> SensorLog:
+def read_mapped_csv(data: bytes | Path, source: str, entry: YDict, defaults: YDict) -> SensorLog:
     """Parse one CSV file with one mapping entry (its own keys override the input defaults)."""
 
     def opt(key: str, default: Any = None) -> Any:
@@ -305,19 +305,24 @@ def _time_ns(table: Table, col: str, factor_ns: float, source: str) -> np.ndarra
 def _add_stream(log: SensorLog, table: Table, t_ns: np.ndarray, name: str, comps: list[str],
                 cols: list[str], factors: np.ndarray, unit: str, frame: str, *,
                 drop_repeats: bool, axes: Any = None, axes_where: str = "") -> None:
-    values = np.column_stack([table.columns[c] for c in cols]).astype(np.float64, copy=False)
-    empty = np.column_stack([table.missing[c] for c in cols])
-    present = ~empty.all(axis=1)
-    partial = present & empty.any(axis=1)
-    if partial.any():
-        log.warnings.append(f"{table.source}: stream {name!r}: {int(partial.sum())} rows with "
-                            f"some components empty dropped")
-        present &= ~partial
-    if not present.any():
-        log.warnings.append(f"{table.source}: stream {name!r} has no samples")
-        return
-    v = values[present] * factors
-    t = t_ns[present]
+    if any(table.missing[c].any() for c in cols):
+        empty = np.column_stack([table.missing[c] for c in cols])
+        present = ~empty.all(axis=1)
+        partial = present & empty.any(axis=1)
+        if partial.any():
+            log.warnings.append(f"{table.source}: stream {name!r}: {int(partial.sum())} rows "
+                                f"with some components empty dropped")
+            present &= ~partial
+        if not present.any():
+            log.warnings.append(f"{table.source}: stream {name!r} has no samples")
+            return
+        v = np.column_stack([table.columns[c][present] for c in cols])
+        t = t_ns[present]
+    else:
+        v = np.column_stack([table.columns[c] for c in cols])
+        t = t_ns
+    if (factors != 1.0).any():
+        v *= factors
     if axes is not None:
         v = _apply_axes(v, comps, axes, axes_where)
     if drop_repeats and v.shape[0] > 1:

@@ -57,6 +57,19 @@ def read_bytes(path: str | Path, *, stdin: io.BufferedIOBase | None = None) -> t
         raise InputError(f"cannot read: {err.strerror}", where=str(p)) from None
 
 
+def read_head(path: Path, size: int = 1 << 16) -> bytes:
+    """The first ``size`` bytes of a file (for format detection), with read errors explained."""
+    try:
+        with path.open("rb") as fh:
+            return fh.read(size)
+    except FileNotFoundError:
+        raise InputError("file not found", where=str(path), hint="check the path") from None
+    except IsADirectoryError:
+        raise InputError("is a directory, not a log file", where=str(path)) from None
+    except OSError as err:
+        raise InputError(f"cannot read: {err.strerror}", where=str(path)) from None
+
+
 def sniff_delimiter(sample: bytes) -> str:
     """Guess the delimiter of a text table from its first lines (comma when unsure)."""
     text = sample[:8192].decode("utf-8", errors="replace")
@@ -75,8 +88,16 @@ def sniff_delimiter(sample: bytes) -> str:
     return best
 
 
+HEAD_BYTES = 1 << 16
+
+
+def is_blank(data: bytes) -> bool:
+    """True for empty or whitespace-only bytes (without copying them)."""
+    return not data or data.isspace()
+
+
 def read_table(
-    data: bytes,
+    data: bytes | Path,
     source: str,
     *,
     delimiter: str | None = None,
@@ -88,23 +109,30 @@ def read_table(
 ) -> Table:
     """Parse a delimited text table; all columns float64 except ``int_columns`` (int64).
 
-    ``header`` is the index (after ``skip_rows``) of the header line, or None for no header, in
-    which case columns are named "0", "1", …. Comment lines (starting with ``comment``) before
-    the data are skipped. Errors name the file, the line and the fix.
+    ``data`` is the file's bytes or its path (then pyarrow reads it directly, no copy in
+    Python). ``header`` is the index (after ``skip_rows``) of the header line, or None for no
+    header, in which case columns are named "0", "1", …. Comment and blank lines before the
+    table are skipped. Errors name the file, the line and the fix.
     """
-    if not data.strip():
+    if isinstance(data, Path):
+        head = read_head(data, HEAD_BYTES)
+        size = data.stat().st_size
+    else:
+        head, size = data[:HEAD_BYTES], len(data)
+    if is_blank(head) and (size <= HEAD_BYTES or is_blank(_full(data))):
         raise InputError("the file is empty", where=source, hint="record some data first")
-    lines_skipped, data = _strip_leading_comments(data, comment, skip_rows)
-    delim = delimiter if delimiter is not None else sniff_delimiter(data)
+    lines_skipped, offset = _leading_lines(head, comment, skip_rows, source)
+    head = head[offset:]
+    delim = delimiter if delimiter is not None else sniff_delimiter(head)
     parse_opts = pacsv.ParseOptions(delimiter=delim, ignore_empty_lines=True)
-    names = _header_names(data, delim, header)
+    names = _header_names(head, delim, header)
     wanted = include if include is not None else names
     missing_cols = [c for c in wanted if c not in names]
     if missing_cols:
         raise InputError(
             f"column {missing_cols[0]!r} not found",
             where=source,
-            hint=_columns_hint(names, data, delim),
+            hint=_columns_hint(names, head, delim),
         )
     if len(set(names)) != len(names):
         dup = next(n for n in names if names.count(n) > 1)
@@ -112,7 +140,7 @@ def read_table(
     pa_names = [f"f{i}" for i in range(len(names))]
     rename = dict(zip(pa_names, names, strict=True))
     read_opts = pacsv.ReadOptions(
-        skip_rows=header + 1 if header is not None else 0,
+        skip_rows=lines_skipped + (header + 1 if header is not None else 0),
         column_names=pa_names,
         block_size=1 << 24,
     )
@@ -125,12 +153,15 @@ def read_table(
         strings_can_be_null=True,
         quoted_strings_can_be_null=True,
     )
+    stream = pa.OSFile(str(data)) if isinstance(data, Path) else pa.BufferReader(data)
     try:
-        table = pacsv.read_csv(io.BytesIO(data), read_options=read_opts,
+        table = pacsv.read_csv(stream, read_options=read_opts,
                                parse_options=parse_opts, convert_options=convert_opts)
     except (pa.ArrowInvalid, pa.ArrowTypeError, UnicodeDecodeError) as err:
-        raise _locate_error(data, source, delim, header, wanted, int_columns,
+        raise _locate_error(_full(data)[offset:], source, delim, header, wanted, int_columns,
                             lines_skipped, str(err)) from None
+    finally:
+        stream.close()
     first_data_line = lines_skipped + (header + 2 if header is not None else 1)
     if table.num_rows == 0:
         raise InputError("the file has a header but no data rows", where=source)
@@ -150,24 +181,33 @@ def read_table(
                  first_data_line, delim)
 
 
-def _strip_leading_comments(data: bytes, comment: str | None, skip_rows: int) -> tuple[int, bytes]:
-    """Drop ``skip_rows`` lines and then comment/blank lines before the table."""
+def _full(data: bytes | Path) -> bytes:
+    return data.read_bytes() if isinstance(data, Path) else data
+
+
+def _leading_lines(head: bytes, comment: str | None, skip_rows: int, source: str
+                   ) -> tuple[int, int]:
+    """Count the ``skip_rows`` lines and the comment/blank lines before the table.
+
+    Returns (lines skipped, byte offset of the first kept line) within ``head``.
+    """
     pos, skipped = 0, 0
     for _ in range(skip_rows):
-        nl = data.find(b"\n", pos)
+        nl = head.find(b"\n", pos)
         if nl < 0:
-            raise InputError(f"fewer than {skip_rows} lines to skip", where=None)
+            raise InputError(f"fewer than {skip_rows} lines to skip", where=source)
         pos, skipped = nl + 1, skipped + 1
-    if comment:
-        c = comment.encode()
-        while True:
-            nl = data.find(b"\n", pos)
-            line = data[pos: nl if nl >= 0 else len(data)]
-            if nl >= 0 and (line.lstrip().startswith(c) or not line.strip()):
-                pos, skipped = nl + 1, skipped + 1
-                continue
+    c = comment.encode() if comment else None
+    while True:
+        nl = head.find(b"\n", pos)
+        if nl < 0:
             break
-    return skipped, data[pos:]
+        line = head[pos:nl]
+        if not line.strip() or (c is not None and line.lstrip().startswith(c)):
+            pos, skipped = nl + 1, skipped + 1
+            continue
+        break
+    return skipped, pos
 
 
 def _split(text: str, delim: str) -> list[str]:
@@ -182,7 +222,7 @@ def _split(text: str, delim: str) -> list[str]:
 
 def _header_names(data: bytes, delim: str, header: int | None) -> list[str]:
     """Column names from the header line (or "0".."k-1" for a header-less file)."""
-    lines = data.split(b"\n", (header or 0) + 2)
+    lines = data[:HEAD_BYTES].split(b"\n", (header or 0) + 2)
     idx = header or 0
     if idx >= len(lines):
         raise InputError(f"no header line {idx + 1}", where=None)
