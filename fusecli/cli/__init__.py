@@ -8,6 +8,7 @@ quietly on a closed stdout pipe, and turns anything else into exit 1.
 
 from __future__ import annotations
 
+import errno
 import importlib
 import importlib.util
 import os
@@ -41,6 +42,18 @@ class LazyGroup(click.Group):
         if entry is None or not _available(entry[0]):
             return None
         return importlib.import_module(entry[0]).command
+
+    def invoke(self, ctx: click.Context) -> object:
+        """Run the command; a reader closing our stdout (``| head``) ends quietly with exit 0."""
+        try:
+            return super().invoke(ctx)
+        except BrokenPipeError:
+            _quiet_broken_pipe()
+        except OSError as err:
+            if err.errno == errno.EPIPE:
+                _quiet_broken_pipe()
+            raise
+        return None
 
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         rows = [(name, COMMANDS[name][1]) for name in self.list_commands(ctx)]
@@ -91,6 +104,10 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("fuse: interrupted", err=True)
         sys.exit(130)
+    try:
+        sys.stdout.flush()
+    except (BrokenPipeError, OSError):
+        _quiet_broken_pipe()
     sys.exit(0)
 
 
