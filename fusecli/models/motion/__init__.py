@@ -1,0 +1,1 @@
+"""Motion models, one module per family (kinematics, coordinated_turn, quaternion, …)."""

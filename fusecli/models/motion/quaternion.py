@@ -1,0 +1,278 @@
+"""Unit-quaternion orientation models: gyro as input, and the double-integrated quaternion.
+
+Lecture 5, "Quaternion rotation in 3D", "Sampled form of quaternion dynamics" and "Double
+integrated quaternion". Quaternions are Hamilton, scalar first, **body-to-world**, and
+``q̇ = ½ S(ω) q = ½ S̄(q) ω = ½ q ⊗ (0, ω)`` with body rates ω (see ``rotation``).
+
+ZOH closed form: ``e^{½S(ω)T} = cos(T‖ω‖/2) I₄ + (T/2) sinc(T‖ω‖/2) S(ω)``, i.e.
+``q⁺ = q ⊗ exp(ωT)`` with ``exp(r) = (cos(‖r‖/2), sin(‖r‖/2) r/‖r‖)`` — evaluated with a
+series near ‖ω‖ = 0, so it is stable there. Euler forward: ``q⁺ = (I + T/2 S(ω)) q``.
+
+*Misprints* on the "double integrated quaternion" slide:
+
+* ``F(t)`` prints the (1,1) block as ``I₄ T/2 S(ω)``; it is ``I₄ + T/2 S(ω)``.
+* ``G(t)`` prints ``(T³/4 S(ω) I₄, T I₃)ᵀ`` — dimensionally impossible (S(ω) is 4×4, v is 3-D)
+  and the wrong power. With ``ω(t+τ) = ω + τ v`` the chain rule gives
+  ``q(t+T) ≈ q + T/2 S̄(q) ω + T²/4 S̄(q) v``, so ``G = (T²/4 S̄(q), T I₃)ᵀ``. The exact
+  Jacobians of the ZOH form below reduce to these first-order F, G as T → 0 (tested).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from fusecli.models.base import MotionKernels, MotionModel, MotionParams, param
+from fusecli.models.rotation import (
+    S,
+    Sbar,
+    quat_exp,
+    quat_exp_jac,
+    quat_left,
+    quat_mul,
+    quat_normalize,
+    quat_right,
+)
+
+Array = np.ndarray
+
+NORM_CHOICES = ("projection", "virtual_measurement")
+
+
+# ----------------------------------------------------------------------------- gyro input
+
+
+@njit(cache=True)
+def quat_a(x: Array, u: Array, w: Array, p: Array) -> Array:
+    """``q̇ = ½ S(u + w) q``."""
+    return 0.5 * S(u + w) @ x
+
+
+@njit(cache=True)
+def quat_f(x: Array, u: Array, w: Array, T: float, p: Array) -> Array:
+    """ZOH ``q ⊗ exp((u + w)T)`` (p[0] = 0) or Euler forward ``(I + T/2 S(u + w)) q``."""
+    om = u + w
+    if p[0] > 0.5:
+        return x + 0.5 * T * (S(om) @ x)
+    return quat_mul(x, quat_exp(om * T))
+
+
+@njit(cache=True)
+def quat_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
+    """``F = ∂f/∂q``, ``G = ∂f/∂w`` (= ∂f/∂u) of the chosen discretisation."""
+    if p[0] > 0.5:
+        return np.eye(4) + 0.5 * T * S(u), 0.5 * T * Sbar(x)
+    r = u * T
+    F = quat_right(quat_exp(r))
+    G = quat_left(x) @ quat_exp_jac(r) * T
+    return F, G
+
+
+@njit(cache=True)
+def quat_A(x: Array, u: Array, p: Array) -> Array:
+    """``∂a/∂q = ½ S(u)``."""
+    return 0.5 * S(u)
+
+
+@njit(cache=True)
+def quat_Bw(x: Array, u: Array, p: Array) -> Array:
+    """``∂a/∂w = ½ S̄(q)``."""
+    return 0.5 * Sbar(x)
+
+
+@dataclasses.dataclass(frozen=True)
+class QuaternionParams(MotionParams):
+    """Parameters of ``quaternion``."""
+
+    discretization: str = param("zoh", "zoh: exact closed form; euler: I + T/2 S(ω)",
+                                ("zoh", "euler"))
+    norm: str = param("projection", "keep ‖q‖ = 1 by projection after each step, or by the "
+                      "virtual measurement ‖q‖² = 1 (sensor quaternion_norm)", NORM_CHOICES)
+    norm_std: float = param(1e-3, "std of the virtual norm measurement")
+
+
+class _QuatNorm:
+    """Mix-in: quaternion projection / virtual norm measurement."""
+
+    quaternion_slice = slice(0, 4)
+    params: QuaternionParams
+
+    def normalize(self, x: Array) -> Array:
+        """Project q onto the unit sphere (identity when the norm is a virtual measurement)."""
+        x = np.array(x, dtype=np.float64)
+        if self.params.norm == "projection":
+            s = self.quaternion_slice
+            x[s] = quat_normalize(x[s])
+        return x
+
+    def norm_sensor(self):  # noqa: ANN201 - avoids an import cycle in the annotation
+        """The virtual measurement ``qᵀq = 1`` bound to this state layout, or None."""
+        if self.params.norm != "virtual_measurement":
+            return None
+        from fusecli.models.sensors.inertial import QuaternionNorm, QuaternionNormParams
+
+        return QuaternionNorm(QuaternionNormParams(std=self.params.norm_std)).bind(
+            self.state_names)
+
+
+class Quaternion(_QuatNorm, MotionModel):
+    """Orientation quaternion driven by the gyroscope as input (strapdown integration).
+
+    State order ``qw, qx, qy, qz`` [1] (body-to-world, Hamilton, scalar first). Input
+    ``gx, gy, gz`` [rad/s] (gyro, body rates); noise ``w_gx, w_gy, w_gz`` [rad/s] adds to the
+    gyro. Continuous ``q̇ = ½ S(u + w) q``. Discrete ``discretization: zoh`` (exact for ω
+    constant over T): ``q⁺ = (cos(T‖ω‖/2) I + T/2 sinc(T‖ω‖/2) S(ω)) q = q ⊗ exp(ωT)``;
+    ``euler``: ``q⁺ = (I + T/2 S(ω)) q`` (first order, does not keep the norm). Exact in w.
+    Norm: ``norm: projection`` (``normalize``) or ``virtual_measurement`` (``norm_sensor()``).
+    """
+
+    name = "quaternion"
+    Params = QuaternionParams
+    state_names = ("qw", "qx", "qy", "qz")
+    state_units = ("1", "1", "1", "1")
+    input_names = ("gx", "gy", "gz")
+    noise_names = ("w_gx", "w_gy", "w_gz")
+    kernels = MotionKernels(quat_a, quat_f, quat_jac, quat_A, quat_Bw)
+    equations = """
+continuous  q̇ = ½ S(ω) q = ½ S̄(q) ω,   ω = u + w (gyro + noise, body rates)
+discrete    zoh:   q⁺ = (cos(T‖ω‖/2) I₄ + T/2 sinc(T‖ω‖/2) S(ω)) q = q ⊗ exp(ωT)
+            euler: q⁺ = (I₄ + T/2 S(ω)) q
+Jacobians   zoh: F = e^{½S(ω)T}, G = L(q) ∂exp(r)/∂r · T;  euler: F = I + T/2 S(ω), G = T/2 S̄(q)
+"""
+
+    def _param_vector(self) -> Array:
+        return np.array([1.0 if self.params.discretization == "euler" else 0.0])
+
+
+# ----------------------------------------------------------------------------- (q, ω)
+
+
+@njit(cache=True)
+def qdi_a(x: Array, u: Array, w: Array, p: Array) -> Array:
+    """``q̇ = ½ S(ω) q``, ``ω̇ = w``."""
+    out = np.empty(7)
+    out[:4] = 0.5 * S(x[4:7]) @ x[:4]
+    out[4:] = w
+    return out
+
+
+@njit(cache=True)
+def _qdi_rhs(q: Array, om: Array) -> Array:
+    return 0.5 * S(om) @ q
+
+
+@njit(cache=True)
+def qdi_f(x: Array, u: Array, w: Array, T: float, p: Array) -> Array:
+    """(q, ω) step: zoh (midpoint ω, exact at w = 0), euler (lecture F, G) or RK4."""
+    q = x[:4]
+    om = x[4:7]
+    out = np.empty(7)
+    out[4:] = om + T * w
+    mode = p[0]
+    if mode < 0.5:
+        out[:4] = quat_mul(q, quat_exp((om + 0.5 * T * w) * T))
+    elif mode < 1.5:
+        out[:4] = q + 0.5 * T * (S(om) @ q) + 0.25 * T * T * (Sbar(q) @ w)
+    else:
+        n = max(1, int(p[1]))
+        h = T / n
+        qq = q.copy()
+        for k in range(n):
+            t0 = k * h
+            k1 = _qdi_rhs(qq, om + t0 * w)
+            k2 = _qdi_rhs(qq + 0.5 * h * k1, om + (t0 + 0.5 * h) * w)
+            k3 = _qdi_rhs(qq + 0.5 * h * k2, om + (t0 + 0.5 * h) * w)
+            k4 = _qdi_rhs(qq + h * k3, om + (t0 + h) * w)
+            qq = qq + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        out[:4] = qq
+    return out
+
+
+@njit(cache=True)
+def qdi_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
+    """Exact Jacobians of the ZOH form (also used for rk4), or the lecture's (corrected) F, G."""
+    q = x[:4]
+    om = x[4:7]
+    F = np.eye(7)
+    G = np.zeros((7, 3))
+    if 0.5 < p[0] < 1.5:
+        F[:4, :4] += 0.5 * T * S(om)
+        F[:4, 4:] = 0.5 * T * Sbar(q)
+        G[:4, :] = 0.25 * T * T * Sbar(q)
+    else:
+        r = om * T
+        F[:4, :4] = quat_right(quat_exp(r))
+        D = quat_left(q) @ quat_exp_jac(r)
+        F[:4, 4:] = D * T
+        G[:4, :] = D * (0.5 * T * T)
+    for i in range(3):
+        G[4 + i, i] = T
+    return F, G
+
+
+@njit(cache=True)
+def qdi_A(x: Array, u: Array, p: Array) -> Array:
+    """``[[½S(ω), ½S̄(q)], [0, 0]]``."""
+    A = np.zeros((7, 7))
+    A[:4, :4] = 0.5 * S(x[4:7])
+    A[:4, 4:] = 0.5 * Sbar(x[:4])
+    return A
+
+
+@njit(cache=True)
+def qdi_Bw(x: Array, u: Array, p: Array) -> Array:
+    """``(0, I₃)ᵀ``."""
+    B = np.zeros((7, 3))
+    for i in range(3):
+        B[4 + i, i] = 1.0
+    return B
+
+
+@dataclasses.dataclass(frozen=True)
+class QuaternionDIParams(MotionParams):
+    """Parameters of ``quaternion_double_integrated``."""
+
+    discretization: str = param(
+        "zoh", "zoh: q ⊗ exp((ω + Tw/2)T), exact at w = 0; euler: the lecture's first-order "
+        "F, G; rk4: numerical integration with `substeps` steps", ("zoh", "euler", "rk4"))
+    substeps: int = param(4, "RK4 steps per sample (discretization: rk4)")
+    norm: str = param("projection", "projection or virtual_measurement", NORM_CHOICES)
+    norm_std: float = param(1e-3, "std of the virtual norm measurement")
+
+
+_DISC = {"zoh": 0.0, "euler": 1.0, "rk4": 2.0}
+
+
+class QuaternionDoubleIntegrated(_QuatNorm, MotionModel):
+    """Double-integrated quaternion: orientation and body rate as states, ω̇ = w.
+
+    State order ``qw, qx, qy, qz`` [1] (body-to-world), ``omega_x, omega_y, omega_z`` [rad/s]
+    (body rates); noise ``w_alpha_x, w_alpha_y, w_alpha_z`` [rad/s²]. No input (the gyro is a
+    measurement, sensor ``gyroscope``). Continuous ``q̇ = ½ S(ω) q, ω̇ = w``.
+    Discrete: no closed form for w ≠ 0. ``zoh``: ``q⁺ = q ⊗ exp((ω + Tw/2)T)``,
+    ``ω⁺ = ω + Tw`` — exact at w = 0 (the case the Jacobians are taken at); for w ≠ 0 the
+    midpoint rate drops the commutator term, local error O(T³‖ω‖‖w‖). ``rk4``: RK4 of the
+    continuous model with ``substeps`` steps (global error O((T/substeps)⁴)); its Jacobians are
+    those of the exact flow. ``euler``: the lecture's first-order form, with its F(t), G(t)
+    corrected (``F₁₁ = I + T/2 S(ω)``, ``G = (T²/4 S̄(q), T I)ᵀ``; see module doc).
+    """
+
+    name = "quaternion_double_integrated"
+    Params = QuaternionDIParams
+    state_names = ("qw", "qx", "qy", "qz", "omega_x", "omega_y", "omega_z")
+    state_units = ("1", "1", "1", "1", "rad/s", "rad/s", "rad/s")
+    noise_names = ("w_alpha_x", "w_alpha_y", "w_alpha_z")
+    kernels = MotionKernels(qdi_a, qdi_f, qdi_jac, qdi_A, qdi_Bw)
+    equations = """
+continuous  q̇ = ½ S(ω) q,  ω̇ = w
+discrete    zoh:   q⁺ = q ⊗ exp((ω + Tw/2) T),  ω⁺ = ω + T w   (exact at w = 0)
+            euler: (q⁺, ω⁺) ≈ F (q, ω) + G w,
+                   F = [[I₄ + T/2 S(ω), T/2 S̄(q)], [0, I₃]],  G = [[T²/4 S̄(q)], [T I₃]]
+                   (slide: "I₄ T/2 S(ω)" and G = (T³/4 S(ω) I₄, T I₃) — misprints)
+            rk4:   numerical integration, `substeps` steps
+"""
+
+    def _param_vector(self) -> Array:
+        return np.array([_DISC[self.params.discretization], float(self.params.substeps)])
