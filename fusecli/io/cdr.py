@@ -118,7 +118,7 @@ def parse_msgdef(msgtype: str, text: str) -> dict[str, list[FieldDef]]:
                     continue
                 raise CdrError(f"cannot parse schema line {line!r} of {name}")
             base, _bound, arr, bounded, num, fname, rest = m.groups()
-            if rest is not None and rest.strip().startswith("=") or "=" in fname:
+            if (rest is not None and rest.strip().startswith("=")) or "=" in fname:
                 continue
             if base not in PRIMITIVES and base not in ("string", "wstring"):
                 base = normalise(base) if "/" in base or base in _BUILTINS else f"{pkg}/{base}"

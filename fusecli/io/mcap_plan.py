@@ -97,11 +97,12 @@ DEFAULTS: dict[str, dict[str, tuple[list[Column], list[str], str, list[Filter]]]
             _xyz("pose.pose.position")
             + _cols(*(f"pose.pose.orientation.{c}" for c in "wxyz"))
             + _xyz("twist.twist.linear") + _xyz("twist.twist.angular"),
-            "x y z qw qx qy qz vx vy vz wx wy wz".split(), "mixed", []),
+            ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz"],
+            "mixed", []),
     },
     "geometry_msgs/TwistStamped": {
         "twist": (_xyz("twist.linear") + _xyz("twist.angular"),
-                  "vx vy vz wx wy wz".split(), "mixed", []),
+                  ["vx", "vy", "vz", "wx", "wy", "wz"], "mixed", []),
     },
     "sensor_msgs/NavSatFix": {
         "gnss": (_cols("latitude", "longitude", "altitude"), ["lat", "lon", "alt"], "deg",
@@ -137,6 +138,13 @@ _BASE_UNIT = {"magnetic": "uT", "accel": "m/s^2", "angvel": "rad/s", "speed": "m
 _STREAM_KEYS = {"topic", "fields", "unit", "components"}
 
 
+def component_name(col: Column) -> str:
+    """Default component name of a column: the selected name, or the last path part (+ _index)."""
+    if col.select is not None:
+        return col.select[1]
+    return col.path.rsplit(".", 1)[-1] + (f"_{col.index}" if col.index is not None else "")
+
+
 def base_name(stream: str) -> str:
     """The conventional name a stream name starts with (``acc@/imu2/data`` -> ``acc``)."""
     return stream.split("@", 1)[0]
@@ -167,11 +175,11 @@ def _fields(spec: object, key: str, stream: str) -> tuple[list[Column], list[str
         cols = [Column.parse(str(v)) for v in spec]
         comps = STREAM_DEFAULTS.get(base_name(stream), ("", None))[1]
         if comps is None or len(comps) != len(cols):
-            comps = tuple(c.select[1] if c.select else c.path.rsplit(".", 1)[-1]
-                          + (f"{c.index}" if c.index is not None else "") for c in cols)
+            comps = tuple(component_name(c) for c in cols)
         return cols, list(comps)
     raise ConfigError("fields must be a list of field paths or a mapping name: path", where=key,
-                      hint='e.g. fields: [twist.twist.linear.x] or fields: {rl: "velocity[name=wheel_rl]"}')
+                      hint="e.g. fields: [twist.twist.linear.x] or "
+                      'fields: {rl: "velocity[name=wheel_rl]"}')
 
 
 def plan_from_mapping(name: str, spec: object, msgtype: str, key: str) -> StreamPlan:

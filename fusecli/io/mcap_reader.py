@@ -46,6 +46,7 @@ from fusecli.io.mcap_plan import (
     Column,
     StreamPlan,
     base_name,
+    component_name,
     default_plans,
     plan_from_mapping,
 )
@@ -167,7 +168,7 @@ class _Reader:
                         plan.columns = [c for col in plan.columns
                                         for c in _expand(defs, msgtype, col, f"{key}.fields")]
                         if len(plan.columns) != len(plan.components):
-                            plan.components = [c.path.rsplit(".", 1)[-1] for c in plan.columns]
+                            plan.components = [component_name(c) for c in plan.columns]
                     plans.append(plan)
         plans = [p for p in plans if p.name not in self.plans]
         for p in plans:
@@ -294,6 +295,10 @@ class _Reader:
                     + (" (the file is truncated)" if not st.complete else ""),
                     where=f"input.streams.{name}.topic",
                     hint=f"topics found: {self._topic_list()}")
+        if not self.plans and not st.complete and not self.topics:
+            raise InputError(f"the file is truncated after {st.messages} messages, before any "
+                             "topic was declared", where=str(self.path),
+                             hint="the recorder crashed early; nothing can be recovered")
         if not self.plans:
             raise InputError(f"no topic fuse understands (topics: {self._topic_list()})",
                              where=str(self.path),
@@ -330,6 +335,11 @@ class _Reader:
             a.t, a.v = [], []
             log.add(name, make_stream(name, t, v, p.components, p.unit, source=self.src,
                                       warnings=warnings), source=self.src)
+        if not log.streams:
+            cut = " (the file is truncated)" if not st.complete else ""
+            raise InputError(f"no complete message on the topics read{cut}; topics: "
+                             f"{self._topic_list()}", where=str(self.path),
+                             hint="check the mapping's topics, or record longer")
         return log
 
     def _topic_list(self) -> str:

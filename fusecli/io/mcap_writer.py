@@ -13,8 +13,9 @@ speed      geometry_msgs/msg/TwistStamped  /speed (twist.linear.x)
 twist      geometry_msgs/msg/TwistStamped  /twist
 =========  ==============================  ==========================================
 
-``topics`` maps stream names (or ``imu`` for the merged Imu) to other topics. A stream named
-``acc@/imu2/data`` goes to that topic. Messages are built column-wise: one template message per
+``compression`` of the 1 MiB chunks: zstd (default), lz4 or none. ``topics`` maps stream names
+(or ``imu`` for the merged Imu) to other topics. A stream named ``acc@/imu2/data`` goes to that
+topic. Messages are built column-wise: one template message per
 channel is serialised, then copied N times and filled at the leaf offsets. The file is written to
 a temporary name beside the target and renamed at the end.
 """
@@ -177,9 +178,14 @@ def _channels(log: SensorLog, topics: dict) -> list[tuple[str, np.ndarray, _Msgs
     return out
 
 
-def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None) -> None:
+def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None,
+               compression: str = "zstd") -> None:
     """Write the log's streams as ROS 2 messages to an MCAP file (atomically)."""
     path = Path(path)
+    kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+             "none": CompressionType.NONE}
+    if compression not in kinds:
+        raise ValueError(f"compression must be one of {', '.join(kinds)}, not {compression!r}")
     chans = _channels(log, dict(topics or {}))
     if not chans:
         raise InputError("nothing to write: no stream has a ROS 2 message type",
@@ -188,7 +194,7 @@ def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None) 
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
-            w = Writer(f, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+            w = Writer(f, chunk_size=1 << 20, compression=kinds[compression])
             w.start(profile="ros2", library="fuse")
             schema_ids: dict[str, int] = {}
             cids = []
