@@ -88,8 +88,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
-
 from fusecli.errors import InputError, NumericalError
 from fusecli.filters import attitude_kernel as ak
 
@@ -140,6 +138,32 @@ class AttitudeParams:
                 raise ValueError(f"AttitudeParams.{name} must be in [0, 1), got {v!r}")
 
 
+def chi2_quantile(prob: float, dof: int) -> float:
+    """Quantile of the χ² distribution for 1 to 3 degrees of freedom (bisection on the CDF)."""
+    if dof == 2:
+        return -2.0 * math.log1p(-prob)
+
+    def cdf(x: float) -> float:
+        if dof == 1:
+            return math.erf(math.sqrt(0.5 * x))
+        return math.erf(math.sqrt(0.5 * x)) - math.sqrt(2.0 * x / math.pi) * math.exp(-0.5 * x)
+
+    if dof not in (1, 3):
+        raise ValueError(f"chi2_quantile supports 1..3 degrees of freedom, got {dof}")
+    lo, hi = 0.0, 1.0
+    while cdf(hi) < prob:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if cdf(mid) < prob:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-13 * hi:
+            break
+    return 0.5 * (lo + hi)
+
+
 def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     """Derive the kernel coefficient array from the parameters (done once)."""
     co = np.zeros(ak.CO_LEN)
@@ -148,8 +172,8 @@ def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     co[ak.CO_ACC_VAR] = p.acc_noise**2
     co[ak.CO_MAG_VAR] = p.mag_noise**2
     co[ak.CO_G] = p.gravity
-    co[ak.CO_ACC_GATE] = chi2.ppf(1.0 - p.acc_gate_alpha, 3) if p.acc_gate_alpha > 0 else 0.0
-    co[ak.CO_MAG_GATE] = chi2.ppf(1.0 - p.mag_gate_alpha, 3) if p.mag_gate_alpha > 0 else 0.0
+    co[ak.CO_ACC_GATE] = chi2_quantile(1.0 - p.acc_gate_alpha, 3) if p.acc_gate_alpha > 0 else 0.0
+    co[ak.CO_MAG_GATE] = chi2_quantile(1.0 - p.mag_gate_alpha, 3) if p.mag_gate_alpha > 0 else 0.0
     co[ak.CO_ACC_NORM_GAIN] = p.acc_norm_gain
     co[ak.CO_ACC_GYR_GAIN] = p.acc_gyro_gain
     co[ak.CO_ACC_MAX_REJ] = p.acc_max_reject_s * 1e9

@@ -59,14 +59,10 @@ CO_LEN = 16
 
 # ---- work array layout ---------------------------------------------------------------------
 W_R = 0  # 9: rotation matrix body->world
-W_H = 9  # 18: H (m x 6)
-W_PHT = 27  # 18: P H^T (6 x m)
-W_K = 45  # 18: K (6 x m)
-W_X = 63  # 36: (I - K H) P
-W_R_INNOV = 99  # 3: residual
-W_SINV = 102  # 9: S^-1
-W_RDIAG = 111  # 3: measurement noise variances
-W_LEN = 128
+W_U = 9  # 6: P h^T
+W_K = 15  # 6: gain
+W_DX = 21  # 6: accumulated error-state correction
+W_LEN = 32
 
 STORE_LEN = 32  # q(4) b(3) P upper triangle(21) dt(1) w(3)
 
@@ -77,7 +73,7 @@ STATUS_ACC = 2
 STATUS_MAG = 3
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def quat_to_rot(st: np.ndarray, o: int, W: np.ndarray) -> None:
     """Write the body-to-world rotation matrix of quaternion st[o:o+4] into W[0:9]."""
     w = st[o]
@@ -95,28 +91,36 @@ def quat_to_rot(st: np.ndarray, o: int, W: np.ndarray) -> None:
     W[8] = 1.0 - 2.0 * (x * x + y * y)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def quat_normalize(st: np.ndarray, o: int) -> None:
-    """Normalise st[o:o+4] in place."""
-    n = math.sqrt(st[o] ** 2 + st[o + 1] ** 2 + st[o + 2] ** 2 + st[o + 3] ** 2)
-    inv = 1.0 / n
+    """Normalise st[o:o+4] in place (one Newton step of 1/sqrt when already near unit)."""
+    n2 = st[o] ** 2 + st[o + 1] ** 2 + st[o + 2] ** 2 + st[o + 3] ** 2
+    d = n2 - 1.0
+    # 1/sqrt(n2) = 1 - d/2 + 3d^2/8 - ...; error O(d^3) < 1e-18
+    inv = 1.0 - 0.5 * d + 0.375 * d * d if -1e-6 < d < 1e-6 else 1.0 / math.sqrt(n2)
     st[o] *= inv
     st[o + 1] *= inv
     st[o + 2] *= inv
     st[o + 3] *= inv
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
+def exp_coeffs(a2: float) -> tuple[float, float]:
+    """(cos(a/2), sin(a/2)/a) for a^2 = a2; Taylor to a^8 below a = 0.1 (exact to double)."""
+    if a2 < 0.01:
+        c = 1.0 - a2 * (1.0 / 8.0 - a2 * (1.0 / 384.0 - a2 * (1.0 / 46080.0
+                                                             - a2 * (1.0 / 10321920.0))))
+        s = 0.5 - a2 * (1.0 / 48.0 - a2 * (1.0 / 3840.0 - a2 * (1.0 / 645120.0
+                                                              - a2 * (1.0 / 185794560.0))))
+        return c, s
+    a = math.sqrt(a2)
+    return math.cos(0.5 * a), math.sin(0.5 * a) / a
+
+
+@njit(cache=True, fastmath=False, inline="always")
 def quat_mul_right_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
     """q <- q ⊗ Exp(v) (rotation vector v in the body frame), closed form stable as |v|->0."""
-    a2 = vx * vx + vy * vy + vz * vz
-    if a2 < 1e-8:
-        c = 1.0 - a2 / 8.0
-        s = 0.5 - a2 / 48.0
-    else:
-        a = math.sqrt(a2)
-        c = math.cos(0.5 * a)
-        s = math.sin(0.5 * a) / a
+    c, s = exp_coeffs(vx * vx + vy * vy + vz * vz)
     bx = s * vx
     by = s * vy
     bz = s * vz
@@ -131,17 +135,10 @@ def quat_mul_right_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) 
     quat_normalize(st, o)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def quat_mul_left_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
     """q <- Exp(v) ⊗ q (rotation vector v in the world frame), closed form stable as |v|->0."""
-    a2 = vx * vx + vy * vy + vz * vz
-    if a2 < 1e-8:
-        c = 1.0 - a2 / 8.0
-        s = 0.5 - a2 / 48.0
-    else:
-        a = math.sqrt(a2)
-        c = math.cos(0.5 * a)
-        s = math.sin(0.5 * a) / a
+    c, s = exp_coeffs(vx * vx + vy * vy + vz * vz)
     ax = s * vx
     ay = s * vy
     az = s * vz
@@ -156,7 +153,7 @@ def quat_mul_left_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -
     quat_normalize(st, o)
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: float, w2: float,
               dt: float) -> None:
     """Time update over dt [s] with gyro rate w (held over the interval), nominal and P."""
@@ -264,61 +261,10 @@ def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: floa
                        (w2 - st[ST_B + 2]) * dt)
 
 
-@njit(cache=True, fastmath=False)
-def innovation(st: np.ndarray, W: np.ndarray, m: int) -> float:
-    """P H^T, S^-1 and the NIS r^T S^-1 r for an m-row (m <= 3) measurement in W."""
-    p = ST_P
-    for i in range(6):
-        for a in range(m):
-            s = 0.0
-            for j in range(6):
-                s += st[p + 6 * i + j] * W[W_H + 6 * a + j]
-            W[W_PHT + 3 * i + a] = s
-    # S = H P H^T + R (symmetric), stored in a local 3x3
-    s00 = 0.0
-    s01 = 0.0
-    s02 = 0.0
-    s11 = 0.0
-    s12 = 0.0
-    s22 = 0.0
-    for j in range(6):
-        h0 = W[W_H + j]
-        s00 += h0 * W[W_PHT + 3 * j]
-        if m > 1:
-            h1 = W[W_H + 6 + j]
-            s01 += h0 * W[W_PHT + 3 * j + 1]
-            s11 += h1 * W[W_PHT + 3 * j + 1]
-            if m > 2:
-                h2 = W[W_H + 12 + j]
-                s02 += h0 * W[W_PHT + 3 * j + 2]
-                s12 += h1 * W[W_PHT + 3 * j + 2]
-                s22 += h2 * W[W_PHT + 3 * j + 2]
-    s00 += W[W_RDIAG]
-    r0 = W[W_R_INNOV]
-    if m == 1:
-        W[W_SINV] = 1.0 / s00
-        return r0 * r0 * W[W_SINV]
-    s11 += W[W_RDIAG + 1]
-    r1 = W[W_R_INNOV + 1]
-    if m == 2:
-        det = s00 * s11 - s01 * s01
-        i00 = s11 / det
-        i01 = -s01 / det
-        i11 = s00 / det
-        W[W_SINV] = i00
-        W[W_SINV + 1] = i01
-        W[W_SINV + 3] = i01
-        W[W_SINV + 4] = i11
-        return r0 * r0 * i00 + 2.0 * r0 * r1 * i01 + r1 * r1 * i11
-    s22 += W[W_RDIAG + 2]
-    r2 = W[W_R_INNOV + 2]
-    return inv3_sym_quad(W, s00, s01, s02, s11, s12, s22, r0, r1, r2)
-
-
-@njit(cache=True, fastmath=False)
-def inv3_sym_quad(W: np.ndarray, s00: float, s01: float, s02: float, s11: float, s12: float,
-                  s22: float, r0: float, r1: float, r2: float) -> float:
-    """Closed-form inverse of a symmetric 3x3 into W[W_SINV:+9]; return r^T S^-1 r."""
+@njit(cache=True, fastmath=False, inline="always")
+def inv3_sym_quad(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float,
+                  r0: float, r1: float, r2: float) -> float:
+    """r^T S^-1 r for a symmetric 3x3 S by the closed-form (adjugate) inverse."""
     k00 = s11 * s22 - s12 * s12
     k01 = s02 * s12 - s01 * s22
     k02 = s01 * s12 - s02 * s11
@@ -326,83 +272,70 @@ def inv3_sym_quad(W: np.ndarray, s00: float, s01: float, s02: float, s11: float,
     k12 = s01 * s02 - s00 * s12
     k22 = s00 * s11 - s01 * s01
     det = s00 * k00 + s01 * k01 + s02 * k02
-    inv = 1.0 / det
-    i00 = k00 * inv
-    i01 = k01 * inv
-    i02 = k02 * inv
-    i11 = k11 * inv
-    i12 = k12 * inv
-    i22 = k22 * inv
-    W[W_SINV] = i00
-    W[W_SINV + 1] = i01
-    W[W_SINV + 2] = i02
-    W[W_SINV + 3] = i01
-    W[W_SINV + 4] = i11
-    W[W_SINV + 5] = i12
-    W[W_SINV + 6] = i02
-    W[W_SINV + 7] = i12
-    W[W_SINV + 8] = i22
-    return (r0 * (i00 * r0 + i01 * r1 + i02 * r2) + r1 * (i01 * r0 + i11 * r1 + i12 * r2)
-            + r2 * (i02 * r0 + i12 * r1 + i22 * r2))
+    return (r0 * (k00 * r0 + k01 * r1 + k02 * r2) + r1 * (k01 * r0 + k11 * r1 + k12 * r2)
+            + r2 * (k02 * r0 + k12 * r1 + k22 * r2)) / det
 
 
-@njit(cache=True, fastmath=False)
-def apply_update(st: np.ndarray, W: np.ndarray, m: int, lock_tilt: bool) -> None:
-    """Gain, error-state correction and Joseph-form covariance update after innovation()."""
+@njit(cache=True, fastmath=False, inline="always")
+def scalar_update(st: np.ndarray, W: np.ndarray, h0: float, h1: float, h2: float, r: float,
+                  var: float, lock_tilt: bool) -> None:
+    """One scalar measurement r = h·δθ + v (H has no bias part), Joseph form.
+
+    The correction is accumulated in W[W_DX:+6] (not yet injected), and the residual is
+    reduced by h·δθ accumulated so far, so that successive scalar updates with independent
+    noise equal the joint vector update exactly.
+    """
     p = ST_P
+    # u = P h^T (6), s = h u + var
     for i in range(6):
-        for a in range(m):
-            s = 0.0
-            for c in range(m):
-                s += W[W_PHT + 3 * i + c] * W[W_SINV + 3 * c + a]
-            W[W_K + 3 * i + a] = s
+        W[W_U + i] = (st[p + 6 * i] * h0 + st[p + 6 * i + 1] * h1 + st[p + 6 * i + 2] * h2)
+    s = h0 * W[W_U] + h1 * W[W_U + 1] + h2 * W[W_U + 2] + var
+    inv_s = 1.0 / s
+    for i in range(6):
+        W[W_K + i] = W[W_U + i] * inv_s
     if lock_tilt:
-        for a in range(m):
-            W[W_K + a] = 0.0
-            W[W_K + 3 + a] = 0.0
-    # X = (I - K H) P = P - K (P H^T)^T
+        W[W_K] = 0.0
+        W[W_K + 1] = 0.0
+    # Joseph form (I - K h) P (I - K h)^T + var K K^T, valid for any gain K, evaluated
+    # elementwise on the upper triangle as P - K u^T - u K^T + s K K^T (symmetric by
+    # construction; s = h P h^T + var)
     for i in range(6):
-        for j in range(6):
-            s = st[p + 6 * i + j]
-            for a in range(m):
-                s -= W[W_K + 3 * i + a] * W[W_PHT + 3 * j + a]
-            W[W_X + 6 * i + j] = s
-    # XHt = X H^T reuse the PHt slot (no longer needed)
-    for i in range(6):
-        for a in range(m):
-            s = 0.0
-            for j in range(6):
-                s += W[W_X + 6 * i + j] * W[W_H + 6 * a + j]
-            W[W_PHT + 3 * i + a] = s
-    # P = X - XHt K^T + K R K^T, symmetrised
-    for i in range(6):
+        ki = W[W_K + i]
+        ui = W[W_U + i]
+        ski = s * ki
         for j in range(i, 6):
-            s1 = W[W_X + 6 * i + j]
-            s2 = W[W_X + 6 * j + i]
-            kk = 0.0
-            for a in range(m):
-                s1 -= W[W_PHT + 3 * i + a] * W[W_K + 3 * j + a]
-                s2 -= W[W_PHT + 3 * j + a] * W[W_K + 3 * i + a]
-                kk += W[W_RDIAG + a] * W[W_K + 3 * i + a] * W[W_K + 3 * j + a]
-            v = 0.5 * (s1 + s2) + kk
-            st[p + 6 * i + j] = v
-            st[p + 6 * j + i] = v
-    # error state dx = K r, injected into the nominal state
-    dx0 = 0.0
-    dx1 = 0.0
-    dx2 = 0.0
-    for a in range(m):
-        r = W[W_R_INNOV + a]
-        dx0 += W[W_K + a] * r
-        dx1 += W[W_K + 3 + a] * r
-        dx2 += W[W_K + 6 + a] * r
-        st[ST_B] += W[W_K + 9 + a] * r
-        st[ST_B + 1] += W[W_K + 12 + a] * r
-        st[ST_B + 2] += W[W_K + 15 + a] * r
-    quat_mul_left_exp(st, ST_Q, dx0, dx1, dx2)
+            kj = W[W_K + j]
+            val = st[p + 6 * i + j] - ki * W[W_U + j] - ui * kj + ski * kj
+            st[p + 6 * i + j] = val
+            st[p + 6 * j + i] = val
+    re = r - (h0 * W[W_DX] + h1 * W[W_DX + 1] + h2 * W[W_DX + 2])
+    for i in range(6):
+        W[W_DX + i] += W[W_K + i] * re
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
+def inject(st: np.ndarray, W: np.ndarray) -> None:
+    """Inject the accumulated error state into the nominal state and clear it."""
+    st[ST_B] += W[W_DX + 3]
+    st[ST_B + 1] += W[W_DX + 4]
+    st[ST_B + 2] += W[W_DX + 5]
+    quat_mul_left_exp(st, ST_Q, W[W_DX], W[W_DX + 1], W[W_DX + 2])
+    for i in range(6):
+        W[W_DX + i] = 0.0
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def small_atan2(y: float, x: float) -> float:
+    """atan2(y, x), by its odd series (to t^11, error < 1e-17) when |y| < 0.05 x."""
+    if x > 0.0 and -0.05 * x < y < 0.05 * x:
+        t = y / x
+        t2 = t * t
+        return t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 * (1.0 / 7.0 - t2 * (1.0 / 9.0
+                                                                              - t2 / 11.0)))))
+    return math.atan2(y, x)
+
+
+@njit(cache=True, fastmath=False, inline="always")
 def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
                ax: float, ay: float, az: float, w2: float) -> tuple[float, bool]:
     """Accelerometer (gravity-direction) update with adaptive R and a chi2 gate."""
@@ -414,17 +347,15 @@ def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
     an = math.sqrt(ax * ax + ay * ay + az * az)
     dn = co[CO_ACC_NORM_GAIN] * (an - g)
     var = co[CO_ACC_VAR] + dn * dn + co[CO_ACC_GYR_GAIN] ** 2 * w2
-    for j in range(12):
-        W[W_H + j] = 0.0
-    # world-frame residual r = R y - (0,0,g) = [e]x dtheta: r_x = -g dth_y, r_y = g dth_x
-    W[W_H + 1] = -g
-    W[W_H + 6] = g
-    W[W_R_INNOV] = fx
-    W[W_R_INNOV + 1] = fy
-    W[W_RDIAG] = var
-    W[W_RDIAG + 1] = var
+    # world-frame residual r = R y - (0,0,g) = e x dtheta:  r_x = -g dth_y,  r_y = g dth_x
+    p = ST_P
+    g2 = g * g
+    s00 = g2 * st[p + 7] + var
+    s01 = -g2 * st[p + 1]
+    s11 = g2 * st[p] + var
+    det = s00 * s11 - s01 * s01
     rz = fz - g
-    nis = innovation(st, W, 2) + rz * rz / var
+    nis = (fx * fx * s11 - 2.0 * fx * fy * s01 + fy * fy * s00) / det + rz * rz / var
     gate = co[CO_ACC_GATE]
     if gate > 0.0 and nis > gate:
         start = ist[IST_ACC_REJ_START]
@@ -435,11 +366,13 @@ def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
             ist[IST_N_ACC_REJ] += 1
             return nis, False
     ist[IST_ACC_REJ_START] = -1
-    apply_update(st, W, 2, False)
+    scalar_update(st, W, 0.0, -g, 0.0, fx, var, False)
+    scalar_update(st, W, g, 0.0, 0.0, fy, var, False)
+    inject(st, W)
     return nis, True
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
                mx: float, my: float, mz: float) -> tuple[float, bool]:
     """Magnetometer: 3-D chi2 gate against the field reference, then heading-only update."""
@@ -456,26 +389,31 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
         st[ST_MV] = vz
         ist[IST_MAG_REF] = 1
         gate = 0.0
-    mh = st[ST_MH]
-    mv = st[ST_MV]
     mvar = co[CO_MAG_VAR]
     nis = math.nan
     if gate > 0.0:
-        # world-frame residual r = R y - m_ref = [m_ref]x dtheta + noise, m_ref = (0, mh, mv)
-        # [m]x = [[0, -mv, mh], [mv, 0, 0], [-mh, 0, 0]]
-        for j in range(18):
-            W[W_H + j] = 0.0
-        W[W_H + 1] = -mv
-        W[W_H + 2] = mh
-        W[W_H + 6] = mv
-        W[W_H + 12] = -mh
-        W[W_R_INNOV] = vx
-        W[W_R_INNOV + 1] = vy - mh
-        W[W_R_INNOV + 2] = vz - mv
-        W[W_RDIAG] = mvar
-        W[W_RDIAG + 1] = mvar
-        W[W_RDIAG + 2] = mvar
-        nis = innovation(st, W, 3)
+        mh = st[ST_MH]
+        mv = st[ST_MV]
+        # world-frame residual R y - m_ref = M dtheta + n, m_ref = (0, mh, mv),
+        # M = [m_ref]x = [[0, -mv, mh], [mv, 0, 0], [-mh, 0, 0]];  S = M A M^T + mvar I
+        p = ST_P
+        a00 = st[p]
+        a01 = st[p + 1]
+        a02 = st[p + 2]
+        a11 = st[p + 7]
+        a12 = st[p + 8]
+        a22 = st[p + 14]
+        # rows of M A
+        m00 = -mv * a01 + mh * a02
+        m01 = -mv * a11 + mh * a12
+        m02 = -mv * a12 + mh * a22
+        s00 = -mv * m01 + mh * m02 + mvar
+        s01 = mv * m00
+        s02 = -mh * m00
+        s11 = mv * mv * a00 + mvar
+        s12 = -mv * mh * a00
+        s22 = mh * mh * a00 + mvar
+        nis = inv3_sym_quad(s00, s01, s02, s11, s12, s22, vx, vy - mh, vz - mv)
         if nis > gate:
             start = ist[IST_MAG_REJ_START]
             if start < 0:
@@ -488,27 +426,18 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
             st[ST_MH] = h
             st[ST_MV] = vz
     ist[IST_MAG_REJ_START] = -1
-    # heading-only update: r = angle(ref) - angle(meas) in the horizontal plane, ref along +y
-    r = 0.5 * math.pi - math.atan2(vy, vx)
-    if r > math.pi:
-        r -= 2.0 * math.pi
-    elif r < -math.pi:
-        r += 2.0 * math.pi
+    # heading-only update: r = angle(ref) - angle(meas) in the horizontal plane, ref along +y,
+    # = pi/2 - atan2(vy, vx) wrapped = atan2(vx, vy)
+    r = small_atan2(vx, vy)
     hh = max(h, co[CO_MAG_HMIN])
     inv_h2 = 1.0 / (hh * hh)
-    for j in range(6):
-        W[W_H + j] = 0.0
-    W[W_H] = -vz * vx * inv_h2
-    W[W_H + 1] = -vz * vy * inv_h2
-    W[W_H + 2] = 1.0
-    W[W_R_INNOV] = r
-    W[W_RDIAG] = mvar * inv_h2 + co[CO_MAG_HEAD_VAR]
-    innovation(st, W, 1)
-    apply_update(st, W, 1, co[CO_MAG_TILT_LOCK] > 0.5)
+    scalar_update(st, W, -vz * vx * inv_h2, -vz * vy * inv_h2, 1.0, r,
+                  mvar * inv_h2 + co[CO_MAG_HEAD_VAR], co[CO_MAG_TILT_LOCK] > 0.5)
+    inject(st, W)
     return nis, True
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _finite(st: np.ndarray) -> bool:
     """True if q, b and diag(P) are finite."""
     s = st[0] + st[1] + st[2] + st[3] + st[4] + st[5] + st[6]
@@ -516,10 +445,14 @@ def _finite(st: np.ndarray) -> bool:
     return s - s == 0.0
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
-               out_pd: np.ndarray) -> None:
-    """Copy q, b, diag(P) into output row k."""
+               out_pd: np.ndarray, out_P: np.ndarray) -> None:
+    """Copy q, b, diag(P) (and P if out_P is not empty) into output row k."""
+    if out_P.shape[0] > 0:
+        for a in range(6):
+            for b in range(6):
+                out_P[k, a, b] = st[ST_P + 6 * a + b]
     for j in range(4):
         out_q[k, j] = st[ST_Q + j]
     for j in range(3):
@@ -528,7 +461,7 @@ def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
         out_pd[k, j] = st[ST_P + 7 * j]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, inline="always")
 def _store_row(st: np.ndarray, store: np.ndarray, j: int, dt: float, w0: float, w1: float,
                w2: float) -> None:
     """Save the filtered state (before a propagation) for the smoother."""
@@ -592,6 +525,8 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
             kind = 2
         tl = ist[IST_T]
         if t > tl:
+            if ig > 0 and t_gyr[ig - 1] == tl:
+                _write_out(st, ig - 1, out_q, out_b, out_pd, out_P)
             # propagate to t with the gyro sample that covers (t_last, t]: the next one
             w0 = gyr[ig, 0]
             w1 = gyr[ig, 1]
@@ -632,12 +567,8 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
                 info[0] = STATUS_MAG
                 info[1] = im - 1
                 break
-        if ig > 0 and t == t_gyr[ig - 1]:
-            _write_out(st, ig - 1, out_q, out_b, out_pd)
-            if out_P.shape[0] > 0:
-                for a in range(6):
-                    for b in range(6):
-                        out_P[ig - 1, a, b] = st[ST_P + 6 * a + b]
+    if info[0] == STATUS_OK and ng > 0 and ist[IST_T] == t_gyr[ng - 1]:
+        _write_out(st, ng - 1, out_q, out_b, out_pd, out_P)
     if do_store and info[0] == STATUS_OK:
         _store_row(st, store, ns, 0.0, 0.0, 0.0, 0.0)
         store_slot[ns] = ng - 1 if (ng > 0 and ist[IST_T] == t_gyr[ng - 1]) else -1
