@@ -31,7 +31,11 @@ rss0 = hwm_kb()
 t0 = time.perf_counter()
 n, arrays = 0, 0
 if which == "fuse":
+    from fusecli.io import mcap_scan
     from fusecli.io.mcap_reader import read_mcap
+    b, o = np.zeros(64, np.uint8), np.zeros(4, np.int64)  # load numba's cached kernels
+    mcap_scan._scan(b, 0, 64, b[:4], o, o.copy(), o[:4].astype(np.int32), o.copy())
+    mcap_scan.gather_rows(b, o[:1], 1, np.zeros((1, 1), np.uint8))
     rss0 = hwm_kb()
     t0 = time.perf_counter()
     log = read_mcap(path)
@@ -113,9 +117,10 @@ def main() -> None:
             rate = best["n"] / best["s"] if which != "rerun" else a.n / best["s"]
             extra = ""
             if which == "fuse":
-                extra = (f", arrays {best['arrays_mb']:.0f} MB, RSS/arrays "
-                         f"{best['rss_mb'] / best['arrays_mb']:.2f} (RSS after imports "
-                         f"{best['rss_start_mb']:.0f} MB)")
+                grown = best["rss_mb"] - best["rss_start_mb"]
+                extra = (f"; arrays {best['arrays_mb']:.0f} MB; peak RSS - RSS before reading"
+                         f" (python+numpy+numba loaded: {best['rss_start_mb']:.0f} MB) = "
+                         f"{grown:.0f} MB = {grown / best['arrays_mb']:.2f} x arrays")
             print(f"{which:10s} {rate / 1e3:8.0f} k msg/s  {best['s']:.2f} s  "
                   f"peak RSS {best['rss_mb']:.0f} MB{extra}")
 

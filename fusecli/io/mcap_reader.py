@@ -113,9 +113,10 @@ class _Reader:
         self.path = path
         self.src = path.name
         self.mapping = mapping
-        streams = (mapping or {}).get("streams") if mapping is not None else None
         if mapping is not None and not isinstance(mapping, dict):
-            raise ConfigError("the input mapping must be a mapping", where="input")
+            raise ConfigError("the input mapping must be a mapping", where="input",
+                              hint="e.g. input: {streams: {acc: {topic: /imu/data}}}")
+        streams = mapping.get("streams") if mapping is not None else None
         if mapping is not None and not isinstance(streams, dict):
             raise ConfigError("input mapping has no streams", where="input.streams",
                               hint="e.g. streams: {acc: {topic: /imu/data}}")
@@ -136,6 +137,7 @@ class _Reader:
 
     # -- channels ------------------------------------------------------------------------
     def add_channel(self, ch: Channel) -> None:
+        """Register a channel and decide which streams it feeds."""
         if ch.id in self.chans:
             return
         schema = self.schemas.get(ch.schema_id)
@@ -190,12 +192,13 @@ class _Reader:
 
     # -- messages ------------------------------------------------------------------------
     def add_batch(self, b: Batch) -> None:
+        """Decode the messages of one buffer into the streams of their channels."""
         ids = np.unique(b.channels)
         for cid in ids.tolist():
             ch = self.chans.get(cid)
             if ch is None:
                 if cid not in self.chans:
-                    self.unknown_channel += 1
+                    self.unknown_channel += int((b.channels == cid).sum())
                 continue
             sel = np.flatnonzero(b.channels == cid) if len(ids) > 1 else slice(None)
             offs, lens, logt = b.offsets[sel], b.lengths[sel], b.log_time[sel]
@@ -279,6 +282,7 @@ class _Reader:
 
     # -- result ----------------------------------------------------------------------------
     def result(self, scan: Scanner) -> SensorLog:
+        """Assemble the SensorLog with its warnings (errors for unknown topics, empty logs)."""
         st = scan.state
         log = SensorLog(sources=[str(self.path)], meta={
             "format": "mcap", "profile": st.profile, "topics": dict(self.topics),
@@ -313,8 +317,8 @@ class _Reader:
                 + "; re-run `mcap recover` for a clean copy")
         warnings.extend(f"{self.src}: {n}" for n in st.notes)
         if self.unknown_channel:
-            warnings.append(f"{self.src}: {self.unknown_channel} message batches on "
-                            "undeclared channels skipped")
+            warnings.append(f"{self.src}: {self.unknown_channel} messages on undeclared "
+                            "channels skipped")
         for msgtype, topics in self.same_type.items():
             if len(topics) > 1:
                 warnings.append(
