@@ -13,6 +13,9 @@ import yaml
 
 from fusecli.errors import ConfigError
 
+#: line number recorded for keys set on the command line with --set
+OVERRIDDEN = -1
+
 
 class YDict(dict):
     """A dict that knows its source file, its key path and the line of each key."""
@@ -111,6 +114,8 @@ def where(node: Any, key: Any = None) -> str:
         elif isinstance(node, YList) and isinstance(key, int) and key < len(node.item_lines):
             line = node.item_lines[key]
         path = _child_path(path, key)
+    if line == OVERRIDDEN:
+        return f"--set {path}"
     loc = f"{source}:{line}" if line else source
     return f"{loc} ({path})" if path else loc
 

@@ -1,0 +1,106 @@
+"""Scoring an estimated trajectory against ground truth.
+
+Attitude error: the error quaternion e = q_est ⊗ q_ref⁻¹ (world frame, both body-to-world)
+gives the total error 2·acos|w|, the heading error 2·atan|z/w| and the inclination error
+2·acos√(w²+z²) (the rotation that remains after removing the rotation about the vertical).
+RMS values are over the samples where the truth says the body moves (when it says so), as in
+the published comparisons of VQF. Position error: Euclidean distance after interpolating the
+truth to the estimate's stamps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from fusecli.errors import InputError
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (N,4) quaternion batches, scalar first."""
+    aw, ax, ay, az = a.T
+    bw, bx, by, bz = b.T
+    return np.column_stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def attitude_errors(q_est: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Total, heading and inclination errors [rad] of e = q_est ⊗ q_ref⁻¹, per sample."""
+    e = quat_multiply(q_est, q_ref * np.array([1.0, -1.0, -1.0, -1.0]))
+    w, x, y, z = np.abs(e[:, 0]), e[:, 1], e[:, 2], e[:, 3]
+    # atan2 forms of 2·acos|w| and 2·acos√(w²+z²): accurate near zero error
+    total = 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), w)
+    heading = 2.0 * np.arctan2(np.abs(z), w)
+    incl = 2.0 * np.arctan2(np.sqrt(x * x + y * y), np.sqrt(w * w + z * z))
+    return total, heading, incl
+
+
+def interpolate_quaternions(t_ref: np.ndarray, q_ref: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Slerp reference quaternions (w first) to stamps t (clipped to the reference span)."""
+    rot = Rotation.from_quat(q_ref[:, [1, 2, 3, 0]])
+    tt = np.clip(t, t_ref[0], t_ref[-1]).astype(np.float64)
+    out = Slerp(t_ref.astype(np.float64), rot)(tt).as_quat()
+    return out[:, [3, 0, 1, 2]]
+
+
+@dataclass
+class Score:
+    """RMS errors of a trajectory (degrees and metres) over the evaluated samples."""
+
+    samples: int
+    attitude_total_deg: float | None = None
+    attitude_heading_deg: float | None = None
+    attitude_inclination_deg: float | None = None
+    position_rmse_m: float | None = None
+    position_final_m: float | None = None
+    position_max_m: float | None = None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The score as a plain dict (JSON-ready)."""
+        return dict(self.__dict__)
+
+
+def _rms_deg(a: np.ndarray) -> float:
+    return float(np.degrees(np.sqrt(np.mean(a * a))))
+
+
+def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
+          t_ref_ns: np.ndarray, q_ref: np.ndarray | None, pos_ref: np.ndarray | None,
+          moving: np.ndarray | None = None, *, skip_s: float = 0.0) -> Score:
+    """Score estimates (at t_ns) against truth (at t_ref_ns) over their common time span.
+
+    ``moving`` (per truth sample, bool) restricts attitude RMS to moving samples;
+    ``skip_s`` ignores the first seconds (filter convergence).
+    """
+    lo, hi = max(t_ns[0], t_ref_ns[0]), min(t_ns[-1], t_ref_ns[-1])
+    sel = (t_ns >= lo + skip_s * 1e9) & (t_ns <= hi)
+    if not sel.any():
+        raise InputError("the trajectory and the truth do not overlap in time")
+    t = t_ns[sel]
+    out = Score(samples=int(sel.sum()))
+    if q is not None and q_ref is not None:
+        qr = interpolate_quaternions(t_ref_ns, q_ref, t)
+        mask = np.ones(t.size, dtype=bool)
+        if moving is not None:
+            idx = np.clip(np.searchsorted(t_ref_ns, t), 0, t_ref_ns.size - 1)
+            mask = moving[idx].astype(bool)
+            if not mask.any():
+                mask[:] = True
+        tot, head, inc = attitude_errors(q[sel][mask], qr[mask])
+        out.attitude_total_deg = _rms_deg(tot)
+        out.attitude_heading_deg = _rms_deg(head)
+        out.attitude_inclination_deg = _rms_deg(inc)
+    if pos is not None and pos_ref is not None:
+        pr = np.column_stack([np.interp(t, t_ref_ns, pos_ref[:, j]) for j in range(3)])
+        err = np.linalg.norm(pos[sel] - pr, axis=1)
+        out.position_rmse_m = float(np.sqrt(np.mean(err**2)))
+        out.position_final_m = float(err[-1])
+        out.position_max_m = float(err.max())
+    return out

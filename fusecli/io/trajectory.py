@@ -1,0 +1,85 @@
+"""Trajectory files: fuse's CSV (state + ``std_`` columns) and the TUM format read by evo.
+
+* ``trajectory.csv`` — ``t`` (seconds, or ``t_ns`` for epoch stamps), the named state columns
+  (``qw qx qy qz`` body-to-world, ``x y z``, biases, …), then ``std_<name>`` for each state.
+* ``trajectory.tum`` — ``t tx ty tz qx qy qz qw`` separated by spaces, t in seconds, the
+  body-to-world pose (position zero when the model has none), as evo's ``file_interface``
+  reads it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from fusecli.errors import InputError
+from fusecli.io.atomic import atomic_open
+from fusecli.results import RunResult
+
+_MAX_T_SECONDS = 1.0e6
+
+
+def trajectory_table(result: RunResult) -> pa.Table:
+    """The trajectory as an Arrow table: time, states, then their standard deviations."""
+    t = result.t_ns
+    use_ns = t.size and max(abs(int(t[0])), abs(int(t[-1]))) > _MAX_T_SECONDS * 1e9
+    cols: dict[str, np.ndarray] = {"t_ns" if use_ns else "t": t if use_ns else t * 1e-9}
+    for j, name in enumerate(result.state_names):
+        cols[name] = result.x[:, j]
+    for j, name in enumerate(result.state_names):
+        cols[f"std_{name}"] = result.std[:, j]
+    return pa.table(cols)
+
+
+def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes]) -> None:
+    """Write trajectory.csv to a path (atomically), to ``-`` (stdout) or to a binary stream."""
+    table = trajectory_table(result)
+
+    def write(fh: IO[bytes]) -> None:
+        fh.write((",".join(table.column_names) + "\n").encode())
+        pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(
+            include_header=False, quoting_style="none", batch_size=1 << 16))
+
+    if str(path) == "-":
+        write(sys.stdout.buffer)
+        sys.stdout.buffer.flush()
+    elif hasattr(path, "write"):
+        write(path)  # type: ignore[arg-type]
+    else:
+        with atomic_open(path, "wb") as fh:
+            write(fh)
+
+
+def tum_array(result: RunResult) -> np.ndarray:
+    """(N, 8) array ``t tx ty tz qx qy qz qw`` of a result (needs a quaternion or position)."""
+    if result.quaternion is None and result.position is None:
+        raise ValueError("the result has neither attitude nor position")
+    n = result.n
+    pos = result.position if result.position is not None else np.zeros((n, 3))
+    q = result.quaternion if result.quaternion is not None else np.tile([1.0, 0, 0, 0], (n, 1))
+    return np.column_stack([result.t_ns * 1e-9, pos, q[:, 1:4], q[:, 0]])
+
+
+def write_tum(result: RunResult, path: str | Path) -> None:
+    """Write a TUM trajectory file (atomically)."""
+    data = tum_array(result)
+    with atomic_open(path, "w") as fh:
+        np.savetxt(fh, data, fmt="%.9f %.9g %.9g %.9g %.12g %.12g %.12g %.12g")
+
+
+def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Read a TUM file: (t_ns (N,), position (N,3), quaternion w x y z (N,4))."""
+    try:
+        data = np.loadtxt(path, comments="#", ndmin=2)
+    except (OSError, ValueError) as err:
+        raise InputError(f"cannot read TUM trajectory: {err}", where=str(path)) from None
+    if data.shape[1] != 8:
+        raise InputError(f"a TUM file has 8 columns (t tx ty tz qx qy qz qw), found "
+                         f"{data.shape[1]}", where=str(path))
+    t_ns = np.round(data[:, 0] * 1e9).astype(np.int64)
+    return t_ns, data[:, 1:4], np.column_stack([data[:, 7], data[:, 4:7]])
