@@ -186,7 +186,10 @@ def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None,
              "none": CompressionType.NONE}
     if compression not in kinds:
         raise ValueError(f"compression must be one of {', '.join(kinds)}, not {compression!r}")
-    chans = _channels(log, dict(topics or {}))
+    try:
+        chans = _channels(log, dict(topics or {}))
+    except InputError as e:
+        raise InputError(e.message, where=str(path), hint=e.hint) from None
     if not chans:
         raise InputError("nothing to write: no stream has a ROS 2 message type",
                          where=str(path), hint="streams written: acc gyr ori mag wheels gnss "
