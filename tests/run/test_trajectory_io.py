@@ -65,6 +65,7 @@ def test_score_interpolates_truth():
     t = np.arange(100, dtype=np.int64) * 10_000_000
     q = np.tile([1.0, 0, 0, 0], (100, 1))
     pos = np.column_stack([np.arange(100) * 0.1, np.zeros(100), np.zeros(100)])
-    s = score(t[::3], q[::3], [*pos[::3], 0, 0.5, 0], t[1:], q[1:], pos[1:])
+    offset = np.array([0.0, 0.5, 0.0])
+    s = score(t[::3], q[::3], pos[::3] + offset, t[1:], q[1:], pos[1:])
     assert s.attitude_total_deg == pytest.approx(0.0, abs=1e-6)
     assert s.position_rmse_m == pytest.approx(0.5, rel=1e-9)
