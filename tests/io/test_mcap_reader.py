@@ -134,16 +134,22 @@ def test_mapping_errors_name_the_problem(bag, streams, words):
         assert w in msg, (w, msg)
 
 
+def test_speed_has_default_fields_on_odometry_and_twist(bag):
+    log = read_mcap(bag.path, {"streams": {"speed": {"topic": "/odom"},
+                                           "speed@cmd": {"topic": "/cmd"}}})
+    np.testing.assert_array_equal(log["speed"].values[:, 0], bag.values["odom"][:, 7])
+    np.testing.assert_array_equal(log["speed@cmd"].values[:, 0], bag.values["twist"][:, 0])
+    assert log["speed@cmd"].unit == "m/s"
+
+
 def test_bad_time_source(bag):
     with pytest.raises(ConfigError, match="header or log"):
         read_mcap(bag.path, time_source="gps")
 
 
-@pytest.mark.parametrize("compression", ["none", "zstd", "lz4"])
-@pytest.mark.parametrize("chunked", [True, False])
+@pytest.mark.parametrize(("compression", "chunked"),
+                         [("none", True), ("zstd", True), ("lz4", True), ("none", False)])
 def test_mcap_library_files_and_json(tmp_path, compression, chunked):
-    if not chunked and compression != "none":
-        pytest.skip("compression needs chunks")
     w = write_mcap_lib(tmp_path / "x.mcap", 300, compression=compression, chunked=chunked)
     log = read_mcap(w.path)
     assert set(log) == {"acc", "gyr"}  # the JSON channel needs a mapping
