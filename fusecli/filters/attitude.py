@@ -105,12 +105,12 @@ __all__ = [
 class AttitudeParams:
     """Parameters of the attitude EKF (SI units; defaults are phone-grade, tuned on simulation)."""
 
-    gyro_noise: float = 3e-3  # gyro white-noise density [rad/s/√Hz]
-    gyro_bias_rw: float = 1e-4  # gyro bias random walk [rad/s²/√Hz]
-    acc_noise: float = 0.5  # accelerometer noise incl. unmodelled linear acceleration [m/s²]
+    gyro_noise: float = 3e-4  # gyro white-noise density [rad/s/√Hz]
+    gyro_bias_rw: float = 2e-5  # gyro bias random walk [rad/s²/√Hz]
+    acc_noise: float = 0.15  # accelerometer noise incl. unmodelled linear acceleration [m/s²]
     acc_norm_gain: float = 1.0  # adaptive R: multiplies ||a| − g| [-]
-    acc_gyro_gain: float = 0.0  # adaptive R: multiplies |ω| [m/s² per rad/s]
-    mag_noise: float = 2.0  # magnetometer noise incl. calibration residuals [µT]
+    acc_gyro_gain: float = 0.5  # adaptive R: multiplies |ω| [m/s² per rad/s]
+    mag_noise: float = 1.0  # magnetometer noise incl. calibration residuals [µT]
     mag_heading_noise: float = 0.0  # extra heading noise [rad]
     acc_gate_alpha: float = 1e-3  # false-alarm rate of the acc χ² gate (0: no gate)
     mag_gate_alpha: float = 1e-4  # false-alarm rate of the mag χ² gate (0: no gate)
