@@ -1,0 +1,493 @@
+"""Write a ``fuse run`` result (:class:`~fusecli.results.RunResult`) as a Rerun ``.rrd`` recording.
+
+Everything time-varying sits on one timestamp timeline ``time`` (the run's int64 ns stamps as
+``datetime64[ns]``; for simulated or app logs the epoch is arbitrary, so the viewer shows dates
+near 1970). Data is sent column-wise (``send_columns``) in chunks of at most ``CHUNK_ROWS``
+rows: no per-sample Python loop. Time series keep full resolution; only the static 3-D path is
+decimated to at most ``MAX_PATH_POINTS`` points.
+
+Entity layout (names of streams, sensors and biases are escaped with
+``rr.escape_entity_path_part`` when they hold ``/`` or other special characters):
+
+==========================================  ===============================================
+entity                                      content
+==========================================  ===============================================
+``world``                                   static ``ViewCoordinates.RIGHT_HAND_Z_UP`` (ENU)
+``world/path``                              static ``LineStrips3D`` of ``position`` (the
+                                            origin when there is only attitude)
+``world/body``                              ``Transform3D`` (quaternion body-to-world,
+                                            translation = position or 0) over time, static
+                                            ``TransformAxes3D``: the body axes x red, y green,
+                                            z blue
+``world/gnss``                              static ``Points3D`` of ``gnss_enu``
+``world/truth/path``                        static ``LineStrips3D`` of a 3-column truth
+                                            ``position``
+``signals/raw/<stream>``                    ``Scalars`` (N, k) of each raw stream, series
+``signals/calibrated/<stream>``             names ``"<component> [<unit>]"``
+``estimate/state/<group>``                  ``Scalars`` of the state columns grouped by name
+                                            (``qw qx qy qz`` → ``quaternion``, ``px py pz`` →
+                                            ``position``, ``bgyro_x…`` → ``bias_gyro`` …);
+                                            ungrouped states each get their own entity
+``estimate/std/<group>``                    the matching standard deviations
+``estimate/filtered/<group>``               the forward filter when ``x`` is smoothed
+``estimate/bias/<name>/mean|upper|lower``   bias mean and mean ± σ (``biases[name]``)
+``innovations/<sensor>/nis``                NIS per update attempt
+``innovations/<sensor>/gate``               the χ² gate as a two-point line (if gating)
+``innovations/<sensor>/rejected``           ``SeriesPoints``: NIS of the rejected updates
+``innovations/<sensor>/innovation``         y − ŷ per component (when recorded)
+``standstill/statistic``                    the stand-still test statistic
+``standstill/threshold``                    its threshold as a two-point line
+``standstill/at_rest``                      0/1 step signal of the rest intervals
+``standstill/events``                       ``TextLog`` at each rest start and end
+``truth/<name>``                            ``Scalars`` of each truth series
+``run/report``                              static ``TextDocument`` (markdown) of the report
+``run/warnings``                            ``TextLog`` of the run's warnings
+==========================================  ===============================================
+
+The blueprint (sent with the recording, made active) puts the 3-D view on the left and tabs of
+time-series views on the right: *Estimate* (one plot per state group, with truth when a truth
+series has the group's name), *Biases ±σ*, *Innovations / NIS* (NIS, gate, rejected),
+*Signals* (raw and calibrated of one stream in one plot), *Stand-still* and *Run* (report and
+warnings). All time axes are linked.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import uuid
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from fusecli.io.atomic import atomic_path
+from fusecli.results import RunResult
+
+#: Values of the ``RERUN`` environment variable that turn writing off. The SDK itself accepts
+#: ``0/false/off`` (case-insensitive); fuse also takes ``no``.
+OFF_VALUES = frozenset({"off", "0", "false", "no"})
+#: Rows per chunk sent with ``send_columns`` (keeps chunks a few MB for lazy loading).
+CHUNK_ROWS = 100_000
+#: Most points of the static 3-D path line strip.
+MAX_PATH_POINTS = 100_000
+TIMELINE = "time"
+
+_AXIS_COLORS = {"x": (230, 70, 70), "y": (70, 170, 70), "z": (70, 110, 230), "w": (140, 140, 140)}
+_GROUP_LABELS = {
+    "p": "position", "pos": "position", "v": "velocity", "vel": "velocity",
+    "a": "acceleration", "acc": "acceleration", "q": "quaternion", "omega": "angular_velocity",
+    "w": "angular_velocity", "bacc": "bias_acc", "ba": "bias_acc", "bgyro": "bias_gyro",
+    "bg": "bias_gyro", "bgyr": "bias_gyro", "bmag": "bias_mag",
+}
+_STATE_RE = re.compile(r"^(?P<prefix>[A-Za-z][A-Za-z0-9]*?)_?(?P<axis>[wxyz])$")
+
+
+def rerun_disabled() -> bool:
+    """True when the ``RERUN`` environment variable turns Rerun logging off."""
+    return os.environ.get("RERUN", "").strip().lower() in OFF_VALUES
+
+
+def write_recording(
+    result: RunResult, path: str | Path, *, app_id: str = "fuse", title: str | None = None
+) -> bool:
+    """Write ``result`` to ``path`` (.rrd, atomically); False, writing nothing, if Rerun is off."""
+    if rerun_disabled():
+        return False
+    rec = rr.RecordingStream(app_id, recording_id=uuid.uuid4().hex)
+    if not rr.is_enabled(rec):  # the SDK decided otherwise (e.g. a value fuse does not know)
+        return False
+    with atomic_path(path) as tmp:
+        try:
+            rec.save(tmp)
+            if title:
+                rec.send_recording_name(title)
+            _log_result(rec, result)
+            rec.send_blueprint(build_blueprint(result), make_active=True, make_default=True)
+            rec.flush()
+        finally:
+            # Dropping the file sink writes the footer (chunk manifest) and closes the file.
+            rec.disconnect()
+    return True
+
+
+# ---------------------------------------------------------------------------------------------
+# Entity names
+
+
+def entity_part(name: str) -> str:
+    """One entity-path part for a stream/sensor name (escaped when it holds ``/`` etc.)."""
+    return str(rr.escape_entity_path_part(name))
+
+
+def state_groups(state_names: Sequence[str]) -> dict[str, list[tuple[int, str]]]:
+    """Group state columns by name: ``{label: [(column index, component name), …]}``."""
+    by_prefix: dict[str, list[tuple[int, str]]] = {}
+    for i, name in enumerate(state_names):
+        m = _STATE_RE.match(name)
+        key = m.group("prefix") if m else name
+        by_prefix.setdefault(key, []).append((i, m.group("axis") if m else name))
+    groups: dict[str, list[tuple[int, str]]] = {}
+    for prefix, members in by_prefix.items():
+        if len(members) < 2:  # a lone "vx" or "psi" keeps its own name
+            i = members[0][0]
+            groups[state_names[i]] = [(i, state_names[i])]
+            continue
+        label = _GROUP_LABELS.get(prefix, prefix)
+        if label in groups:
+            label = prefix
+        groups[label] = members
+    return groups
+
+
+def _truth_components(name: str, k: int) -> list[str]:
+    if k == 4:
+        return ["w", "x", "y", "z"]
+    if k == 3:
+        return ["x", "y", "z"]
+    if k == 1:
+        return [name]
+    return [f"{name}[{i}]" for i in range(k)]
+
+
+def _is_position_truth(name: str, values: np.ndarray) -> bool:
+    return name.lower() in {"position", "pos", "p"} and values.ndim == 2 and values.shape[1] == 3
+
+
+# ---------------------------------------------------------------------------------------------
+# Column-wise sending
+
+
+def _time(t_ns: np.ndarray) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, timestamp=np.asarray(t_ns, np.int64).astype("datetime64[ns]"))
+
+
+def _send(
+    rec: rr.RecordingStream,
+    entity: str,
+    t_ns: np.ndarray,
+    columns: Callable[..., Any],
+    *arrays: np.ndarray,
+) -> None:
+    """Send ``columns(*arrays[slice])`` in chunks of at most CHUNK_ROWS rows."""
+    n = len(t_ns)
+    for i in range(0, n, CHUNK_ROWS):
+        sl = slice(i, i + CHUNK_ROWS)
+        rec.send_columns(entity, indexes=[_time(t_ns[sl])],
+                         columns=columns(*(a[sl] for a in arrays)))
+
+
+def _scalars(rec: rr.RecordingStream, entity: str, t_ns: np.ndarray, values: np.ndarray) -> None:
+    v = np.asarray(values, np.float64)
+    if v.ndim == 1:
+        v = v.reshape(-1, 1)
+    _send(rec, entity, t_ns, lambda a: rr.Scalars.columns(scalars=a), v)
+
+
+def _lines(
+    rec: rr.RecordingStream,
+    entity: str,
+    names: Sequence[str],
+    *,
+    colors: Sequence[tuple[int, ...]] | None = None,
+    width: float | None = None,
+    aggregation: str | None = None,
+) -> None:
+    rec.log(entity, rr.SeriesLines(
+        names=list(names),
+        colors=colors,
+        widths=[width] * len(names) if width is not None else None,
+        aggregation_policy=aggregation,
+    ), static=True)
+
+
+def _axis_colors(components: Sequence[str], alpha: int = 255) -> list[tuple[int, ...]] | None:
+    keys = [c.rsplit("_", 1)[-1].lower() for c in components]
+    if not keys or not all(k in _AXIS_COLORS for k in keys) or len(set(keys)) != len(keys):
+        return None
+    return [(*_AXIS_COLORS[k], alpha) for k in keys]
+
+
+def _constant_line(
+    rec: rr.RecordingStream, entity: str, t_ns: np.ndarray, value: float, name: str
+) -> None:
+    """A horizontal line from the first to the last stamp (a threshold or gate)."""
+    if len(t_ns) == 0 or not np.isfinite(value):
+        return
+    t = np.array([t_ns[0], t_ns[-1]] if len(t_ns) > 1 else [t_ns[0]], np.int64)
+    _lines(rec, entity, [name], colors=[(200, 60, 60, 255)], width=1.5)
+    _scalars(rec, entity, t, np.full(len(t), float(value)))
+
+
+# ---------------------------------------------------------------------------------------------
+# What gets logged
+
+
+def _log_result(rec: rr.RecordingStream, r: RunResult) -> None:
+    _log_world(rec, r)
+    for kind, log in (("raw", r.raw), ("calibrated", r.calibrated)):
+        if log is None:
+            continue
+        alpha = 110 if kind == "raw" else 255
+        for name, s in log.items():
+            if len(s) == 0:
+                continue
+            entity = f"signals/{kind}/{entity_part(name)}"
+            unit = f" [{s.unit}]" if s.unit else ""
+            _lines(rec, entity, [f"{kind} {c}{unit}" for c in s.components],
+                   colors=_axis_colors(s.components, alpha), aggregation="MinMax")
+            _scalars(rec, entity, s.t_ns, s.values)
+    _log_estimate(rec, r)
+    _log_innovations(rec, r)
+    _log_standstill(rec, r)
+    for name, (t, v) in r.truth.items():
+        v = np.asarray(v, np.float64).reshape(len(t), -1)
+        comps = _truth_components(name, v.shape[1])
+        entity = f"truth/{entity_part(name)}"
+        _lines(rec, entity, [f"truth {c}" for c in comps], width=1.0,
+               colors=[(120, 120, 120, 200)] * len(comps) if v.shape[1] > 3 else None)
+        _scalars(rec, entity, np.asarray(t, np.int64), v)
+    _log_run(rec, r)
+
+
+def _decimate(n: int, most: int) -> np.ndarray:
+    if n <= most:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, most).round().astype(np.int64))
+
+
+def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    pos = None if r.position is None else np.asarray(r.position, np.float64)
+    if pos is not None:
+        finite = pos[np.isfinite(pos).all(axis=1)]
+        keep = _decimate(len(finite), MAX_PATH_POINTS)
+        path = finite[keep]
+        extent = float(np.ptp(path, axis=0).max()) if len(path) else 0.0
+    else:
+        path = np.zeros((2, 3)) if r.quaternion is not None else np.zeros((0, 3))
+        extent = 0.0
+    if len(path):
+        rec.log("world/path", rr.LineStrips3D([path], colors=[(230, 160, 40)],
+                                              labels=["path"]), static=True)
+    if r.quaternion is not None or pos is not None:
+        axis = max(0.3, 0.05 * extent) if pos is not None else 1.0
+        rec.log("world/body", rr.TransformAxes3D(axis), static=True)
+        translation = pos if pos is not None else np.zeros((r.n, 3))
+        if r.quaternion is not None:
+            xyzw = np.asarray(r.quaternion, np.float64)[:, [1, 2, 3, 0]]
+            _send(rec, "world/body", r.t_ns,
+                  lambda q, p: rr.Transform3D.columns(quaternion=q, translation=p),
+                  xyzw, translation)
+        else:
+            _send(rec, "world/body", r.t_ns,
+                  lambda p: rr.Transform3D.columns(translation=p), translation)
+    if r.gnss_enu is not None and len(r.gnss_enu[0]):
+        rec.log("world/gnss", rr.Points3D(np.asarray(r.gnss_enu[1], np.float64)[:, :3],
+                                          colors=[(40, 180, 220)], radii=[-2.0]), static=True)
+    for name, (_, v) in r.truth.items():
+        v = np.asarray(v, np.float64)
+        if _is_position_truth(name, v):
+            ok = v[np.isfinite(v).all(axis=1)]
+            rec.log("world/truth/path", rr.LineStrips3D(
+                [ok[_decimate(len(ok), MAX_PATH_POINTS)]], colors=[(150, 150, 150)],
+                labels=["truth"]), static=True)
+            break
+
+
+def _log_estimate(rec: rr.RecordingStream, r: RunResult) -> None:
+    if r.n:
+        x = np.asarray(r.x, np.float64)
+        std = np.asarray(r.std, np.float64) if r.std is not None else None
+        fx = np.asarray(r.filtered_x, np.float64) if r.filtered_x is not None else None
+        for label, members in state_groups(r.state_names).items():
+            idx = [i for i, _ in members]
+            comps = [c for _, c in members]
+            part = entity_part(label)
+            colors = _axis_colors(comps)
+            _lines(rec, f"estimate/state/{part}", comps, colors=colors)
+            _scalars(rec, f"estimate/state/{part}", r.t_ns, x[:, idx])
+            if std is not None and std.shape == x.shape:
+                _lines(rec, f"estimate/std/{part}", [f"σ {c}" for c in comps], colors=colors)
+                _scalars(rec, f"estimate/std/{part}", r.t_ns, std[:, idx])
+            if fx is not None and fx.shape == x.shape:
+                _lines(rec, f"estimate/filtered/{part}", [f"filtered {c}" for c in comps],
+                       colors=_axis_colors(comps, 110), width=1.0)
+                _scalars(rec, f"estimate/filtered/{part}", r.t_ns, fx[:, idx])
+    for name, (mean, sd) in r.biases.items():
+        mean = np.asarray(mean, np.float64).reshape(r.n, -1)
+        sd = np.asarray(sd, np.float64).reshape(mean.shape)
+        comps = ["x", "y", "z"] if mean.shape[1] == 3 else [str(i) for i in range(mean.shape[1])]
+        base = f"estimate/bias/{entity_part(name)}"
+        _lines(rec, f"{base}/mean", comps, colors=_axis_colors(comps), width=2.0)
+        _scalars(rec, f"{base}/mean", r.t_ns, mean)
+        for part, sign, tag in (("upper", 1.0, "+σ"), ("lower", -1.0, "−σ")):
+            _lines(rec, f"{base}/{part}", [f"{c}{tag}" for c in comps],
+                   colors=_axis_colors(comps, 120), width=1.0)
+            _scalars(rec, f"{base}/{part}", r.t_ns, mean + sign * sd)
+
+
+def _log_innovations(rec: rr.RecordingStream, r: RunResult) -> None:
+    for name, s in r.sensors.items():
+        t = np.asarray(s.t_ns, np.int64)
+        if t.size == 0:
+            continue
+        base = f"innovations/{entity_part(name)}"
+        nis = np.asarray(s.nis, np.float64)
+        _lines(rec, f"{base}/nis", [f"NIS {name} (dof {s.dof})"], colors=[(60, 60, 200, 255)],
+               aggregation="Max")
+        _scalars(rec, f"{base}/nis", t, nis)
+        _constant_line(rec, f"{base}/gate", t, float(s.gate), f"χ² gate {float(s.gate):.3g}")
+        rejected = np.asarray(s.rejected, bool)
+        if rejected.any():
+            rec.log(f"{base}/rejected", rr.SeriesPoints(
+                names=[f"rejected ({int(rejected.sum())})"], colors=[(220, 30, 30)],
+                markers=["cross"], marker_sizes=[4.0]), static=True)
+            _scalars(rec, f"{base}/rejected", t[rejected], nis[rejected])
+        if s.innovation is not None:
+            inn = np.asarray(s.innovation, np.float64).reshape(t.size, -1)
+            comps = list(s.innovation_names) or [f"{name}[{i}]" for i in range(inn.shape[1])]
+            _lines(rec, f"{base}/innovation", [f"y−ŷ {c}" for c in comps],
+                   colors=_axis_colors(comps))
+            _scalars(rec, f"{base}/innovation", t, inn)
+
+
+def rest_step(rests: Sequence[tuple[int, int]]) -> tuple[np.ndarray, np.ndarray]:
+    """The rest intervals as a 0/1 step signal: stamps and values (4 points per interval)."""
+    if not rests:
+        return np.zeros(0, np.int64), np.zeros(0)
+    r = np.asarray(sorted(rests), np.int64).reshape(-1, 2)
+    t = np.stack([r[:, 0] - 1, r[:, 0], r[:, 1], r[:, 1] + 1], axis=1).ravel()
+    v = np.tile([0.0, 1.0, 1.0, 0.0], len(r))
+    order = np.argsort(t, kind="stable")
+    return t[order], v[order]
+
+
+def _log_standstill(rec: rr.RecordingStream, r: RunResult) -> None:
+    if r.standstill_stat is not None:
+        t, stat, threshold = r.standstill_stat
+        t = np.asarray(t, np.int64)
+        if t.size:
+            _lines(rec, "standstill/statistic", ["stand-still statistic"],
+                   colors=[(60, 60, 200, 255)], aggregation="MinMax")
+            _scalars(rec, "standstill/statistic", t, np.asarray(stat, np.float64))
+            _constant_line(rec, "standstill/threshold", t, float(threshold),
+                           f"threshold {float(threshold):.3g}")
+    if r.rests:
+        t, v = rest_step(r.rests)
+        _lines(rec, "standstill/at_rest", ["at rest (0/1)"], colors=[(40, 160, 40, 255)],
+               width=2.0)
+        _scalars(rec, "standstill/at_rest", t, v)
+        iv = np.asarray(sorted(r.rests), np.int64).reshape(-1, 2)
+        te = iv.ravel()
+        dur = (iv[:, 1] - iv[:, 0]) * 1e-9
+        text = [s for d in dur for s in (f"rest starts ({d:.2f} s)", f"rest ends ({d:.2f} s)")]
+        _send(rec, "standstill/events", te,
+              lambda tx: rr.TextLog.columns(text=list(tx), level=["INFO"] * len(tx)),
+              np.asarray(text, dtype=object))
+
+
+def _report_markdown(r: RunResult) -> str:
+    lines = ["# fuse run", "", f"{r.n} output samples, states: {', '.join(r.state_names)}", ""]
+    if r.sensors:
+        lines += ["| sensor | updates | rejected | gate | NIS mean (accepted) |",
+                  "|---|---|---|---|---|"]
+        for name, s in r.sensors.items():
+            m = s.summary()
+            mean = "–" if m["nis_mean_accepted"] is None else f"{m['nis_mean_accepted']:.3g}"
+            gate = "–" if m["gate"] is None else f"{m['gate']:.3g}"
+            lines.append(f"| {name} | {m['updates']} | {m['rejected']} | {gate} | {mean} |")
+        lines.append("")
+    if r.rests:
+        lines += [f"{len(r.rests)} stand-still intervals", ""]
+    if r.report:
+        lines += ["```json", json.dumps(r.report, indent=2, default=str), "```"]
+    return "\n".join(lines)
+
+
+def _log_run(rec: rr.RecordingStream, r: RunResult) -> None:
+    rec.log("run/report", rr.TextDocument(_report_markdown(r), media_type="text/markdown"),
+            static=True)
+    if r.warnings:
+        t0 = int(r.t_ns[0]) if r.n else 0
+        t = np.full(len(r.warnings), t0, np.int64)
+        rec.send_columns("run/warnings", indexes=[_time(t)], columns=rr.TextLog.columns(
+            text=list(r.warnings), level=["WARN"] * len(r.warnings)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Blueprint
+
+
+def _series_view(name: str, entities: Sequence[str], **kwargs: Any) -> rrb.TimeSeriesView:
+    return rrb.TimeSeriesView(
+        name=name, origin="/", contents=[f"+ /{e}/**" for e in entities],
+        axis_x=rrb.TimeAxis(link="LinkToGlobal"),
+        plot_legend=rrb.PlotLegend("RightTop", visible=True), **kwargs)
+
+
+def _stack(name: str, views: list[Any]) -> rrb.Container:
+    if len(views) > 4:
+        return rrb.Grid(*views, grid_columns=2, name=name)
+    return rrb.Vertical(*views, name=name)
+
+
+def build_blueprint(r: RunResult) -> rrb.Blueprint:
+    """The layout: 3-D view left, tabs of time-series views (estimate, biases, NIS …) right."""
+    tabs: list[rrb.Container] = []
+    truth_used: set[str] = set()
+    if r.n:
+        views = []
+        for label in state_groups(r.state_names):
+            part = entity_part(label)
+            ents = [f"estimate/state/{part}", f"estimate/filtered/{part}"]
+            if label in r.truth:
+                ents.append(f"truth/{part}")
+                truth_used.add(label)
+            views.append(_series_view(label, ents))
+        rest = [f"truth/{entity_part(n)}" for n in r.truth if n not in truth_used]
+        if rest:
+            views.append(_series_view("truth", rest))
+        tabs.append(_stack("Estimate", views))
+    if r.biases:
+        tabs.append(_stack("Biases ±σ", [
+            _series_view(f"{name} bias ±σ", [f"estimate/bias/{entity_part(name)}"])
+            for name in r.biases]))
+    if any(s.t_ns.size for s in r.sensors.values()):
+        tabs.append(_stack("Innovations / NIS", [
+            _series_view(f"{name} NIS", [f"innovations/{entity_part(name)}/nis",
+                                         f"innovations/{entity_part(name)}/gate",
+                                         f"innovations/{entity_part(name)}/rejected"])
+            for name, s in r.sensors.items() if s.t_ns.size]))
+    streams: list[str] = []
+    for log in (r.raw, r.calibrated):
+        for name in log or ():
+            if name not in streams:
+                streams.append(name)
+    if streams:
+        tabs.append(_stack("Signals", [
+            _series_view(name, [f"signals/raw/{entity_part(name)}",
+                                f"signals/calibrated/{entity_part(name)}"])
+            for name in streams]))
+    if r.standstill_stat is not None or r.rests:
+        tabs.append(rrb.Vertical(
+            _series_view("stand-still statistic", ["standstill/statistic",
+                                                   "standstill/threshold"]),
+            _series_view("at rest", ["standstill/at_rest"]),
+            rrb.TextLogView(origin="/standstill/events", name="rest intervals"),
+            row_shares=[3, 1, 1], name="Stand-still"))
+    tabs.append(rrb.Vertical(
+        rrb.TextDocumentView(origin="/run/report", name="report"),
+        rrb.TextLogView(origin="/run/warnings", name="warnings"),
+        row_shares=[3, 1], name="Run"))
+    spatial = rrb.Spatial3DView(origin="/world", name="3-D (ENU)")
+    return rrb.Blueprint(
+        rrb.Horizontal(spatial, rrb.Tabs(*tabs, active_tab=0), column_shares=[2, 3]),
+        rrb.TimePanel(timeline=TIMELINE, expanded=True),
+        rrb.SelectionPanel(expanded=False),
+        collapse_panels=False,
+    )
