@@ -251,7 +251,10 @@ def detect_standstill(
     sa = _axes(given.sigma_acc if given.sigma_acc is not None else est.sigma_acc, "sigma_acc")
     bg = given.gyro_bias if given.gyro_bias is not None else est.gyro_bias
     g_ref = given.g_ref if given.g_ref is not None else (est.g_ref or G0)
-    source = given.source if not need_est else (est.source if noise is None else "given+estimated")
+    nothing_given = all(
+        x is None for x in (given.sigma_gyr, given.sigma_acc, given.gyro_bias, given.g_ref)
+    )
+    source = given.source if not need_est else (est.source if nothing_given else "given+estimated")
     used = RestNoise(sg, sa, None if bg is None else np.asarray(bg, float), g_ref, source)
 
     tq = gyr[0] if gyr is not None else acc[0]  # type: ignore[index]

@@ -1,0 +1,98 @@
+"""``fuse calibrate``: read a log, run ``calibrate_log``, write one calibration YAML."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from fusecli.errors import ConfigError
+
+
+def _load_config(path: str | None) -> dict:
+    if path is None:
+        return {}
+    import yaml
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("config file not found", where=path)
+    try:
+        doc = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        raise ConfigError(
+            f"invalid YAML ({getattr(err, 'problem', err)})",
+            where=f"{path}:{mark.line + 1}" if mark else path,
+        ) from None
+    if not isinstance(doc, dict):
+        raise ConfigError("a config must be a YAML mapping", where=path)
+    sec = doc.get("calibrate", {})
+    if not isinstance(sec, dict):
+        raise ConfigError("'calibrate' must be a mapping", where=f"{path}: calibrate")
+    return {"calibrate": sec, "input": doc.get("input")}
+
+
+@click.command("calibrate")
+@click.argument("logs", nargs=-1, required=True)
+@click.option(
+    "--config",
+    "config_path",
+    type=click.Path(dir_okay=False),
+    help="YAML with a `calibrate:` section (noise, standstill, vehicle, …).",
+)
+@click.option("--mapping", "-m", help="Input mapping YAML for CSV logs (configs/inputs/…).")
+@click.option("--format", "fmt", default=None, help="Force the reader: csv, sfapp, mcap, …")
+@click.option(
+    "-o", "--output", default="-", show_default=True, help="Output YAML path, or - for stdout."
+)
+def command(
+    logs: tuple[str, ...],
+    config_path: str | None,
+    mapping: str | None,
+    fmt: str | None,
+    output: str,
+) -> None:
+    """Calibrate sensors from a log and write one YAML with every parameter.
+
+    \b
+    Runs what the log allows: rests → gyro bias (track) and noise; rests in several
+    attitudes → accelerometer ellipsoid; a turned magnetometer → hard/soft iron;
+    wheels + GNSS → rear-wheel radii. Parameters use the x-io Fusion form
+    (misalignment @ (sensitivity * (raw − offset)); soft_iron @ (raw − hard_iron)),
+    with uncertainties, fit quality, and `not_calibrated` reasons.
+
+    \b
+    Examples:
+      fuse calibrate ../shared/data/sfapp/rotation.txt -o calib.yaml
+      fuse calibrate ../shared/data/mag_sphere/full_sphere -m configs/inputs/mag_sphere.yaml -o -
+      fuse calibrate drive1.csv -m configs/inputs/audi_odometry.yaml --config car.yaml -o -
+    \b
+    car.yaml:
+      calibrate:
+        vehicle: {track: 1.62, nominal_radius: 0.31, left: rl, right: rr}
+    """
+    from fusecli.calibration.pipeline import calibrate_log
+    from fusecli.calibration.result import dump_calibration
+    from fusecli.io import read_log
+
+    cfg = _load_config(config_path)
+    log = read_log(list(logs), mapping if mapping is not None else cfg.get("input"), fmt)
+    for w in log.warnings:
+        click.echo(f"fuse: warning: {w}", err=True)
+    calib = calibrate_log(
+        log, cfg.get("calibrate"), progress=lambda m: click.echo(f"fuse calibrate: {m}", err=True)
+    )
+    for what, why in calib.not_calibrated.items():
+        click.echo(f"fuse calibrate: not calibrated: {what}: {why}", err=True)
+    text = dump_calibration(calib)
+    if output == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    from fusecli.io.atomic import atomic_open
+
+    with atomic_open(output, "w") as fh:
+        fh.write(text)
+    click.echo(f"fuse calibrate: wrote {output}", err=True)
