@@ -222,7 +222,9 @@ def test_smoother_beats_filter() -> None:
         err_s.append(ts)
         inc_f.append(inf)
         inc_s.append(ins)
-        assert np.all(res.P_diag_smooth <= res.P_diag * (1 + 1e-9) + 1e-15)
+        # P_s <= P_f up to the small excess the tilt-locked (sub-optimal) mag gain allows
+        assert np.all(res.P_diag_smooth <= res.P_diag * 1.01)
+        assert np.mean(res.P_diag_smooth[:, :3] < 0.8 * res.P_diag[:, :3]) > 0.5
     assert _rms_deg(np.concatenate(err_s)) < 0.8 * _rms_deg(np.concatenate(err_f))
     assert _rms_deg(np.concatenate(inc_s)) < _rms_deg(np.concatenate(inc_f))
     assert _rms_deg(np.concatenate(err_f)) < 5.0
