@@ -147,9 +147,12 @@ def _number(node: YDict, key: str, value: Any, *, positive: bool = False,
 
 
 def _gate(node: YDict, key: str, value: Any) -> float | None:
-    """A gate is a probability in (0, 1) (χ² quantile of the NIS test) or false/null (off)."""
-    if value is None or value is False:
+    """A gate: probability in (0, 1) (χ² quantile of the NIS test); false → 0.0 (gating off);
+    absent → None (the estimator's default)."""
+    if value is None:
         return None
+    if value is False:
+        return 0.0
     p = _number(node, key, value)
     if not 0.0 < p < 1.0:
         raise ConfigError(f"'{key}' is the gate's probability (e.g. 0.999), in (0, 1); "

@@ -68,6 +68,7 @@ class RunResult:
     raw: SensorLog | None = None
     calibrated: SensorLog | None = None
     truth: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  # more (N,) output columns
     report: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 

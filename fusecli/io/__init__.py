@@ -65,7 +65,9 @@ def read_log(
         at = where(section, "format") if section is not None else None
         raise ConfigError(f"unknown input format {fmt!r}", where=at,
                           hint=f"valid formats: {', '.join(FORMATS)}")
-    if section is not None and fmt in ("auto", "csv") and _has_csv_streams(section):
+    all_mcap = all(str(p) != "-" and _is_mcap(Path(p)) for p in paths)
+    if section is not None and (fmt == "csv" or (fmt == "auto" and not all_mcap
+                                                 and _has_csv_streams(section))):
         return _read_mapped(paths, section, stdin)
     log = SensorLog()
     for p in paths:

@@ -33,6 +33,8 @@ def trajectory_table(result: RunResult) -> pa.Table:
         cols[name] = result.x[:, j]
     for j, name in enumerate(result.state_names):
         cols[f"std_{name}"] = result.std[:, j]
+    for name, values in result.extra.items():
+        cols[name] = values
     return pa.table(cols)
 
 

@@ -1,0 +1,104 @@
+"""``fuse evaluate``: attitude and position errors of a trajectory against ground truth."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+import numpy as np
+
+from fusecli.errors import InputError
+
+
+def load_trajectory(path: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """(t_ns, quaternion w x y z or None, position or None) from a TUM file or a fuse CSV."""
+    p = Path(path)
+    if p.suffix.lower() in (".tum", ".txt"):
+        from fusecli.io.trajectory import read_tum
+
+        t, pos, q = read_tum(p)
+        return t, q, pos
+    from fusecli.io.table import read_table
+
+    table = read_table(p, str(p), int_columns=("t_ns",))
+    cols = table.columns
+    if "t_ns" in cols:
+        t = cols["t_ns"].astype(np.int64)
+    elif "t" in cols:
+        t = np.round(cols["t"] * 1e9).astype(np.int64)
+    else:
+        raise InputError("no time column 't' or 't_ns'", where=str(p))
+
+    def group(names: list[str]) -> np.ndarray | None:
+        for prefix in ("", "ori_", "pos_"):
+            full = [prefix + n for n in names]
+            if all(n in cols for n in full):
+                rows = np.column_stack([cols[n] for n in full])
+                return rows
+        return None
+
+    q = group(["qw", "qx", "qy", "qz"])
+    if q is None:
+        q = group(["w", "x", "y", "z"])
+    pos = group(["x", "y", "z"]) if "qw" in cols or "x" in cols else None
+    if "ori_w" in cols and pos is not None and "pos_x" not in cols:
+        pos = None
+    return t, q, pos
+
+
+@click.command("evaluate")
+@click.argument("trajectory", type=click.Path(exists=True, dir_okay=False))
+@click.argument("truth", type=click.Path(exists=True, dir_okay=False))
+@click.option("--all-samples", is_flag=True,
+              help="RMS over all samples (default: over the moving part when the truth has a "
+                   "'moving' column).")
+@click.option("--skip", type=float, default=0.0, show_default=True,
+              help="Ignore the first seconds (filter convergence).")
+@click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
+def command(trajectory: str, truth: str, all_samples: bool, skip: float, as_json: bool) -> None:
+    """Score TRAJECTORY (trajectory.csv or .tum) against TRUTH (a truth CSV or TUM file).
+
+    Attitude error of e = q_est ⊗ q_ref⁻¹: total 2·acos|w|, heading 2·atan|z/w|, inclination
+    2·acos√(w²+z²), RMS in degrees; position RMSE, final and maximum error in metres.
+
+    \b
+    Examples:
+      fuse run configs/ahrs.yaml sample_logs/phone.csv -o out/
+      fuse evaluate out/trajectory.csv sample_logs/phone.truth.csv
+      fuse evaluate out/trajectory.tum groundtruth.tum --all-samples --json
+    """
+    from fusecli.evaluate import score
+
+    t, q, pos = load_trajectory(trajectory)
+    tr, qr, pr = load_trajectory(truth)
+    moving = None
+    if not all_samples and Path(truth).suffix.lower() == ".csv":
+        from fusecli.io.table import read_table
+
+        cols = read_table(Path(truth), truth, int_columns=("t_ns",)).columns
+        for name in ("moving", "moving_v"):
+            if name in cols:
+                moving = np.nan_to_num(cols[name]) > 0.5
+    if q is None and pos is None:
+        raise InputError("the trajectory has neither quaternion nor position columns",
+                         where=trajectory)
+    if qr is not None:
+        keep = np.all(np.isfinite(qr), axis=1)
+        tr_q, qr = tr[keep], qr[keep]
+        moving = moving[keep] if moving is not None else None
+    else:
+        tr_q = tr
+    s = score(t, q, pos, tr_q, qr, pr if pr is not None else None, moving, skip_s=skip)
+    out = s.as_dict()
+    out["over"] = "moving samples" if moving is not None else "all samples"
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+        return
+    click.echo(f"{s.samples} samples ({out['over']})")
+    if s.attitude_total_deg is not None:
+        click.echo(f"attitude RMS: total {s.attitude_total_deg:.3f}°, heading "
+                   f"{s.attitude_heading_deg:.3f}°, inclination {s.attitude_inclination_deg:.3f}°")
+    if s.position_rmse_m is not None:
+        click.echo(f"position: RMSE {s.position_rmse_m:.3f} m, final {s.position_final_m:.3f} m, "
+                   f"max {s.position_max_m:.3f} m")

@@ -1,0 +1,70 @@
+"""``fuse run``: run a YAML-configured pipeline over a log and write its results."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from fusecli.cli.options import INPUT
+from fusecli.config import load_config
+
+
+@click.command("run")
+@click.argument("config", type=click.Path(dir_okay=False, allow_dash=True))
+@click.argument("logs", nargs=-1, metavar="LOG...")
+@click.option("-o", "--output", default=None, metavar="OUTDIR",
+              help="Folder for trajectory.csv, trajectory.tum, report.json and recording.rrd; "
+                   "- streams trajectory.csv to stdout.")
+@INPUT
+@click.option("--calibration", "-c", default=None, metavar="CALIB.yaml",
+              help="Calibration from `fuse calibrate` (- reads it from stdin).")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config key, e.g. --set filter.type=ukf (repeatable).")
+@click.option("--print-config", is_flag=True, help="Print the fully resolved config and exit.")
+@click.option("--no-rerun", is_flag=True, help="Do not write recording.rrd.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress messages on stderr.")
+def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str | None,
+            calibration: str | None, overrides: tuple[str, ...], print_config: bool,
+            no_rerun: bool, quiet: bool) -> None:
+    """Run the models and filter of CONFIG over LOG(s) and write the results.
+
+    \b
+    Examples:
+      fuse run configs/ahrs.yaml sample_logs/phone.csv -o out/
+      fuse run configs/imu.yaml sample_logs/phone.csv -o out/ --set filter.smoother=none
+      fuse run configs/sfapp_ahrs.yaml ../shared/data/sfapp/rotation.txt -o out/
+      fuse calibrate log.txt -o - | fuse run configs/ahrs.yaml log.txt --calibration - -o out/
+      cat log.csv | fuse run configs/imu.yaml - -o - | head
+      fuse run configs/ahrs.yaml --print-config --set filter.type=ukf
+    """
+    from fusecli.errors import ConfigError
+
+    text = sys.stdin.read() if config == "-" else None
+    cfg = load_config(config, list(overrides), text=text)
+    if print_config:
+        click.echo(cfg.to_yaml(), nl=False)
+        return
+    if not logs:
+        raise ConfigError("no log given", where="fuse run",
+                          hint="fuse run CONFIG LOG... -o OUTDIR (see --help)")
+    if output is None:
+        raise ConfigError("no output given", where="fuse run",
+                          hint="-o OUTDIR writes the result files; -o - streams the trajectory")
+    if calibration == "-" and "-" in logs:
+        raise ConfigError("stdin cannot carry both the calibration and the log", where="fuse run")
+    from fusecli.run import run, write_outputs
+
+    def say(msg: str) -> None:
+        if not quiet:
+            click.echo(f"fuse: {msg}", err=True)
+
+    result = run(cfg, list(logs), calibration=calibration, mapping=mapping, say=say)
+    for w in result.warnings:
+        say(f"warning: {w}")
+    if output == "-":
+        from fusecli.io.trajectory import write_trajectory_csv
+
+        write_trajectory_csv(result, "-")
+        return
+    write_outputs(result, cfg, output, rerun=not no_rerun, say=say)

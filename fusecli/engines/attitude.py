@@ -1,0 +1,138 @@
+"""Engine ``attitude``: the compiled error-state EKF (+ RTS smoother) for orientation.
+
+Config (``model.name: attitude``)::
+
+    model:
+      name: attitude
+      params: {gyro_noise: 3e-3, gyro_bias_rw: 1e-4, …}   # any AttitudeParams field
+    sensors:
+      gyr: {role: input}                                  # required: drives the quaternion
+      acc: {std: 0.5, gate: 0.999}                        # gravity direction, NIS-gated
+      mag: {std: 2.0, gate: 0.9999}                       # heading only; omit for 6-D (imu)
+    filter: {type: ekf, smoother: rts}
+
+State columns written: ``qw qx qy qz`` (body-to-world) and the gyro bias ``bgx bgy bgz``
+(rad/s); ``std_q*`` are first-order standard deviations of the quaternion components from the
+3-D attitude error covariance, and ``std_tilt_x std_tilt_y std_heading`` (rad) that covariance
+itself (world-frame error angles).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from typing import Any
+
+import numpy as np
+
+from fusecli.config import Config
+from fusecli.errors import ConfigError
+from fusecli.filters.attitude import AttitudeParams, chi2_quantile, run_attitude
+from fusecli.log import SensorLog
+from fusecli.results import RunResult, SensorStats
+
+STATE_NAMES = ("qw", "qx", "qy", "qz", "bgx", "bgy", "bgz")
+_ALLOWED_SENSORS = {"gyr": "input", "acc": "measurement", "mag": "measurement"}
+
+
+def attitude_params(cfg: Config, log: SensorLog) -> AttitudeParams:
+    """AttitudeParams from model.params and the sensors' std/gate, with errors naming keys."""
+    fields = {f.name for f in dataclasses.fields(AttitudeParams)}
+    values: dict[str, Any] = {}
+    for key, value in cfg.model_params.items():
+        if key not in fields:
+            near = difflib.get_close_matches(str(key), sorted(fields), n=1)
+            raise ConfigError(
+                f"unknown parameter {key!r} of model 'attitude'",
+                where=f"{cfg.source} (model.params.{key})",
+                hint=(f"did you mean {near[0]!r}? " if near else "")
+                + f"valid: {', '.join(sorted(fields))}",
+            )
+        values[str(key)] = value
+    for name, sc in cfg.sensors.items():
+        if name not in _ALLOWED_SENSORS:
+            raise ConfigError(f"model 'attitude' takes sensors {', '.join(_ALLOWED_SENSORS)}, "
+                              f"not {name!r}", where=sc.where)
+        if sc.role != _ALLOWED_SENSORS[name]:
+            raise ConfigError(f"sensor {name!r} must have role {_ALLOWED_SENSORS[name]} for model "
+                              "'attitude'", where=sc.where)
+    if "gyr" not in cfg.sensors:
+        raise ConfigError("model 'attitude' needs 'sensors: {gyr: {role: input}}'",
+                          where=cfg.source)
+    acc, mag = cfg.sensors.get("acc"), cfg.sensors.get("mag")
+    if acc is None:
+        raise ConfigError("model 'attitude' needs the accelerometer ('sensors: acc')",
+                          where=cfg.source)
+    if acc.std is not None:
+        values["acc_noise"] = float(acc.std)
+    if acc.gate is not None:
+        values["acc_gate_alpha"] = 1.0 - acc.gate if acc.gate > 0 else 0.0
+    values["use_mag"] = mag is not None and mag.stream in log
+    if mag is not None:
+        if mag.std is not None:
+            values["mag_noise"] = float(mag.std)
+        if mag.gate is not None:
+            values["mag_gate_alpha"] = 1.0 - mag.gate if mag.gate > 0 else 0.0
+    gyr = cfg.sensors["gyr"]
+    if gyr.noise is not None:
+        values["gyro_noise"] = float(gyr.noise)
+    try:
+        return AttitudeParams(**values)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"invalid attitude parameters: {err}", where=cfg.model_where) from None
+
+
+def quaternion_std(q: np.ndarray, att_std: np.ndarray) -> np.ndarray:
+    """First-order std of quaternion components from world-frame attitude-error stds.
+
+    q_true = Exp(δθ) ⊗ q ⇒ δq = ½ (0, δθ) ⊗ q = M(q) δθ, std_i = √(Σ_j M_ij² σ_j²).
+    """
+    w, x, y, z = q.T
+    rows = (np.stack([-x, -y, -z], 1), np.stack([w, z, -y], 1),
+            np.stack([-z, w, x], 1), np.stack([y, -x, w], 1))
+    var = att_std**2
+    return np.column_stack([0.5 * np.sqrt(np.sum(r * r * var, axis=1)) for r in rows])
+
+
+def output_indices(t_ns: np.ndarray, rate: float | None) -> np.ndarray:
+    """Indices of the samples kept for an output rate (all samples when rate is None)."""
+    if rate is None:
+        return np.arange(t_ns.size)
+    tick = np.floor((t_ns - t_ns[0]) * 1e-9 * rate).astype(np.int64)
+    return np.flatnonzero(np.concatenate(([True], np.diff(tick) > 0)))
+
+
+def run_engine(cfg: Config, log: SensorLog) -> RunResult:
+    """Run the attitude EKF (and smoother) on a calibrated log; return a RunResult."""
+    p = attitude_params(cfg, log)
+    gyr = log[cfg.sensors["gyr"].stream]
+    acc = log[cfg.sensors["acc"].stream]
+    mag = log[cfg.sensors["mag"].stream] if p.use_mag else None
+    smooth = cfg.filter.smoother == "rts"
+    res = run_attitude(gyr.t_ns, gyr.values, acc.t_ns, acc.values,
+                       None if mag is None else mag.t_ns, None if mag is None else mag.values,
+                       params=p, smoother=smooth)
+    q, b, pd = (res.q_smooth, res.bias_smooth, res.P_diag_smooth) if smooth else (
+        res.q, res.bias, res.P_diag)
+    keep = output_indices(res.t_ns, cfg.output.rate)
+    q, b, pd = q[keep], b[keep], pd[keep]
+    att_std, bias_std = np.sqrt(pd[:, :3]), np.sqrt(pd[:, 3:6])
+    std = np.column_stack([quaternion_std(q, att_std), bias_std])
+    sensors = {
+        "acc": SensorStats("acc", res.t_acc_ns, res.nis_acc, res.acc_rejected,
+                           chi2_quantile(1 - p.acc_gate_alpha, 3) if p.acc_gate_alpha else np.nan,
+                           3),
+    }
+    if mag is not None:
+        sensors["mag"] = SensorStats(
+            "mag", res.t_mag_ns, res.nis_mag, res.mag_rejected,
+            chi2_quantile(1 - p.mag_gate_alpha, 3) if p.mag_gate_alpha else np.nan, 3)
+    result = RunResult(
+        t_ns=res.t_ns[keep], state_names=STATE_NAMES, x=np.column_stack([q, b]), std=std,
+        quaternion=q, sensors=sensors, biases={"gyr": (b, bias_std)},
+        filtered_x=np.column_stack([res.q[keep], res.bias[keep]]) if smooth else None,
+        extra={"std_tilt_x": att_std[:, 0], "std_tilt_y": att_std[:, 1],
+               "std_heading": att_std[:, 2]},
+    )
+    result.report["attitude_params"] = dataclasses.asdict(p)
+    return result

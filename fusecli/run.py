@@ -1,0 +1,169 @@
+"""``fuse run`` as a library call: read → calibrate → estimate (filter, smoother) → result.
+
+``run(cfg, logs)`` returns a RunResult; ``write_outputs(result, cfg, outdir)`` writes
+trajectory.csv, trajectory.tum, report.json and recording.rrd. The estimator is chosen by
+``model.name``: an engine of ``fusecli.engines`` (``attitude``) or a registry model run by the
+generic filters.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from fusecli.config import Config
+from fusecli.engines import get_engine
+from fusecli.errors import ConfigError
+from fusecli.io import read_log
+from fusecli.io.staging import Staging
+from fusecli.io.trajectory import write_trajectory_csv, write_tum
+from fusecli.log import SensorLog
+from fusecli.results import RunResult
+
+Say = Callable[[str], None]
+
+
+def _quiet(_msg: str) -> None:
+    return None
+
+
+def load_calibration_for(cfg: Config, log: SensorLog, calibration: str | IO[str] | None,
+                         say: Say) -> Any:
+    """The calibration to apply: --calibration, else calibration.file, else auto, else none."""
+    from fusecli.calibration.result import load_calibration
+
+    source = calibration if calibration is not None else cfg.calibration.get("file")
+    if source is not None:
+        if isinstance(source, str) and source != "-" and not Path(source).is_absolute() and (
+                calibration is None and cfg.source not in ("<config>", "-")):
+            candidate = Path(cfg.source).parent / source
+            source = str(candidate) if candidate.exists() else source
+        if source == "-":
+            import sys
+
+            source = sys.stdin
+        calib = load_calibration(source)
+        say("calibration: loaded")
+        return calib
+    if cfg.calibration.get("auto"):
+        from fusecli.calibration.pipeline import calibrate_log
+
+        say("calibration: auto (stand-still and ellipsoid fits on this log)")
+        return calibrate_log(log, None, progress=say)
+    return None
+
+
+def detect_rests(log: SensorLog) -> Any:
+    """Stand-still detection on gyro/acc (for the report and the Rerun view); None if n/a."""
+    if "gyr" not in log and "acc" not in log:
+        return None
+    from fusecli.calibration.standstill import detect_standstill
+    from fusecli.errors import FuseError
+
+    gyr = (log["gyr"].t_ns, log["gyr"].values) if "gyr" in log else None
+    acc = (log["acc"].t_ns, log["acc"].values) if "acc" in log else None
+    try:
+        return detect_standstill(gyr, acc)
+    except FuseError:
+        return None
+
+
+def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = None,
+        mapping: str | None = None, say: Say = _quiet) -> RunResult:
+    """Run the configured pipeline on the logs and return its result."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    log = read_log(logs, mapping if mapping is not None else cfg.input)
+    timings["read_s"] = time.perf_counter() - t0
+    say(f"read {', '.join(f'{k} {len(s)}' for k, s in log.items())}")
+    t1 = time.perf_counter()
+    calib = load_calibration_for(cfg, log, calibration, say)
+    if calib is not None:
+        from fusecli.calibration.result import apply_calibration
+
+        cal_log = apply_calibration(log, calib)
+    else:
+        cal_log = log
+    rests = detect_rests(cal_log)
+    timings["calibration_s"] = time.perf_counter() - t1
+    for name, sc in cfg.sensors.items():
+        if sc.stream not in cal_log and not (name == "mag" and cfg.model_name == "attitude"):
+            raise ConfigError(f"sensor {name!r} reads stream {sc.stream!r}, which the log does "
+                              f"not have (streams: {', '.join(cal_log)})", where=sc.where)
+    t2 = time.perf_counter()
+    engine = get_engine(cfg.model_name)
+    result = engine(cfg, cal_log)
+    timings["estimation_s"] = time.perf_counter() - t2
+    result.raw, result.calibrated = log, cal_log if calib is not None else None
+    if rests is not None:
+        result.rests = [(int(a), int(b)) for a, b in rests.intervals_ns]
+        result.standstill_stat = (rests.t_ns, rests.statistic, float(np.median(rests.threshold)))
+    result.warnings.extend(log.warnings)
+    result.report.update({
+        "config": cfg.source,
+        "logs": list(logs),
+        "model": cfg.model_name,
+        "filter": {"type": cfg.filter.type, "smoother": cfg.filter.smoother},
+        "samples": result.n,
+        "calibration": None if calib is None else _calibration_summary(calib),
+        "rest_intervals_s": [[a * 1e-9, b * 1e-9] for a, b in result.rests],
+        "sensors": {k: v.summary() for k, v in result.sensors.items()},
+        "timings": timings,
+    })
+    return result
+
+
+def _calibration_summary(calib: Any) -> dict[str, Any]:
+    from fusecli.calibration.result import to_dict
+
+    return to_dict(calib)
+
+
+def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
+                  rerun: bool = True, say: Say = _quiet) -> dict[str, str]:
+    """Write the run's files into outdir, all or nothing (staged, then renamed together)."""
+    out = Path(outdir)
+    written: dict[str, str] = {}
+    t0 = time.perf_counter()
+    with Staging(out) as stage:
+        if cfg.output.csv:
+            write_trajectory_csv(result, stage.path("trajectory.csv"))
+            written["trajectory"] = str(out / "trajectory.csv")
+        if cfg.output.tum and (result.quaternion is not None or result.position is not None):
+            write_tum(result, stage.path("trajectory.tum"))
+            written["tum"] = str(out / "trajectory.tum")
+        if rerun and cfg.output.rerun:
+            from fusecli.io.rerun_writer import write_recording
+
+            if write_recording(result, stage.path("recording.rrd"), title=cfg.source):
+                written["recording"] = str(out / "recording.rrd")
+            else:
+                stage.discard("recording.rrd")
+                result.warnings.append("RERUN=off is set: no recording.rrd written")
+        result.report["timings"]["write_s"] = time.perf_counter() - t0
+        result.report["warnings"] = list(result.warnings)
+        result.report["outputs"] = dict(written)
+        stage.path("report.json").write_text(json.dumps(_jsonable(result.report), indent=2))
+        written["report"] = str(out / "report.json")
+    for name, path in written.items():
+        say(f"wrote {name}: {path}")
+    return written
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
