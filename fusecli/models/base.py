@@ -141,7 +141,7 @@ def check_choice(params: Any, name: str, where: str | None = None) -> None:
     for fld in dataclasses.fields(params):
         if fld.name == name and fld.metadata.get("choices"):
             value = getattr(params, name)
-            if value not in fld.metadata["choices"]:
+            if str(value) not in map(str, fld.metadata["choices"]):
                 raise ModelError(
                     f"invalid value {value!r} for parameter '{name}'",
                     where=where,

@@ -374,3 +374,43 @@ def euler_rate_matrix_jac(phi: float, theta: float, omega: Array) -> Array:
     J[2, 0] = (cf * wy - sf * wz) / ct
     J[2, 1] = (sf * wy + cf * wz) * st * sec2
     return J
+
+
+@njit(cache=True)
+def _f3(x: float) -> float:
+    """``(x − sin x)/x³`` stable at 0 (→ 1/6)."""
+    if abs(x) < 1.0:
+        x2 = x * x
+        s, p, fact = 0.0, 1.0, 6.0
+        for k in range(10):
+            s += (-1.0) ** k * p / fact
+            p *= x2
+            fact *= (2 * k + 4) * (2 * k + 5)
+        return s
+    return (x - math.sin(x)) / (x * x * x)
+
+
+@njit(cache=True)
+def _f4(x: float) -> float:
+    """``(x²/2 − 1 + cos x)/x⁴`` stable at 0 (→ 1/24)."""
+    if abs(x) < 1.0:
+        x2 = x * x
+        s, p, fact = 0.0, 1.0, 24.0
+        for k in range(10):
+            s += (-1.0) ** k * p / fact
+            p *= x2
+            fact *= (2 * k + 5) * (2 * k + 6)
+        return s
+    return (0.5 * x * x - 1.0 + math.cos(x)) / (x**4)
+
+
+@njit(cache=True)
+def rate_noise_gain(omega: Array, T: float) -> Array:
+    """``M = ∫₀ᵀ (T − s) e^{−[ω]× s} ds`` (3×3): first-order effect of ω̇ = w on the attitude.
+
+    With ``ω(τ) = ω + τw`` the exact flow of ``q̇ = ½ q ⊗ (0, ω(τ))`` is, to first order in w,
+    ``q(T) = q ⊗ exp(ωT) ⊗ exp(M w)``. ``M = T²/2 I − T³ f₃(‖ω‖T)[ω]× + T⁴ f₄(‖ω‖T)[ω]×²``.
+    """
+    n = math.sqrt(omega[0] ** 2 + omega[1] ** 2 + omega[2] ** 2)
+    K = skew(omega)
+    return 0.5 * T * T * np.eye(3) - T**3 * _f3(n * T) * K + T**4 * _f4(n * T) * (K @ K)

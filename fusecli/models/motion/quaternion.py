@@ -34,6 +34,7 @@ from fusecli.models.rotation import (
     quat_mul,
     quat_normalize,
     quat_right,
+    rate_noise_gain,
 )
 
 Array = np.ndarray
@@ -165,14 +166,15 @@ def _qdi_rhs(q: Array, om: Array) -> Array:
 
 @njit(cache=True)
 def qdi_f(x: Array, u: Array, w: Array, T: float, p: Array) -> Array:
-    """(q, ω) step: zoh (midpoint ω, exact at w = 0), euler (lecture F, G) or RK4."""
+    """(q, ω) step: zoh (exact at w = 0, exact first order in w), euler (lecture) or RK4."""
     q = x[:4]
     om = x[4:7]
     out = np.empty(7)
     out[4:] = om + T * w
     mode = p[0]
     if mode < 0.5:
-        out[:4] = quat_mul(q, quat_exp((om + 0.5 * T * w) * T))
+        d = quat_exp(om * T)
+        out[:4] = quat_mul(quat_mul(q, d), quat_exp(rate_noise_gain(om, T) @ w))
     elif mode < 1.5:
         out[:4] = q + 0.5 * T * (S(om) @ q) + 0.25 * T * T * (Sbar(q) @ w)
     else:
@@ -206,7 +208,7 @@ def qdi_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
         F[:4, :4] = quat_right(quat_exp(r))
         D = quat_left(q) @ quat_exp_jac(r)
         F[:4, 4:] = D * T
-        G[:4, :] = D * (0.5 * T * T)
+        G[:4, :] = 0.5 * (quat_left(quat_mul(q, quat_exp(r)))[:, 1:].copy() @ rate_noise_gain(om, T))
     for i in range(3):
         G[4 + i, i] = T
     return F, G
@@ -235,7 +237,8 @@ class QuaternionDIParams(MotionParams):
     """Parameters of ``quaternion_double_integrated``."""
 
     discretization: str = param(
-        "zoh", "zoh: q ⊗ exp((ω + Tw/2)T), exact at w = 0; euler: the lecture's first-order "
+        "zoh", "zoh: q ⊗ exp(ωT) ⊗ exp(M w), exact at w = 0 and to first order in w; euler: "
+        "the lecture's first-order "
         "F, G; rk4: numerical integration with `substeps` steps", ("zoh", "euler", "rk4"))
     substeps: int = param(4, "RK4 steps per sample (discretization: rk4)")
     norm: str = param("projection", "projection or virtual_measurement", NORM_CHOICES)
@@ -251,9 +254,10 @@ class QuaternionDoubleIntegrated(_QuatNorm, MotionModel):
     State order ``qw, qx, qy, qz`` [1] (body-to-world), ``omega_x, omega_y, omega_z`` [rad/s]
     (body rates); noise ``w_alpha_x, w_alpha_y, w_alpha_z`` [rad/s²]. No input (the gyro is a
     measurement, sensor ``gyroscope``). Continuous ``q̇ = ½ S(ω) q, ω̇ = w``.
-    Discrete: no closed form for w ≠ 0. ``zoh``: ``q⁺ = q ⊗ exp((ω + Tw/2)T)``,
-    ``ω⁺ = ω + Tw`` — exact at w = 0 (the case the Jacobians are taken at); for w ≠ 0 the
-    midpoint rate drops the commutator term, local error O(T³‖ω‖‖w‖). ``rk4``: RK4 of the
+    Discrete: no closed form for w ≠ 0. ``zoh``: ``q⁺ = q ⊗ exp(ωT) ⊗ exp(M(ω, T) w)``,
+    ``ω⁺ = ω + Tw`` with ``M = ∫₀ᵀ (T − s) e^{−[ω]×s} ds`` (``rotation.rate_noise_gain``) —
+    exact at w = 0 and to first order in w, so F and G are the exact Jacobians of the flow;
+    error O(T⁴‖w‖²) for w ≠ 0 held over the step. ``rk4``: RK4 of the
     continuous model with ``substeps`` steps (global error O((T/substeps)⁴)); its Jacobians are
     those of the exact flow. ``euler``: the lecture's first-order form, with its F(t), G(t)
     corrected (``F₁₁ = I + T/2 S(ω)``, ``G = (T²/4 S̄(q), T I)ᵀ``; see module doc).
@@ -267,7 +271,8 @@ class QuaternionDoubleIntegrated(_QuatNorm, MotionModel):
     kernels = MotionKernels(qdi_a, qdi_f, qdi_jac, qdi_A, qdi_Bw)
     equations = """
 continuous  q̇ = ½ S(ω) q,  ω̇ = w
-discrete    zoh:   q⁺ = q ⊗ exp((ω + Tw/2) T),  ω⁺ = ω + T w   (exact at w = 0)
+discrete    zoh:   q⁺ = q ⊗ exp(ωT) ⊗ exp(M w),  ω⁺ = ω + T w,  M = ∫₀ᵀ (T−s) e^{−[ω]×s} ds
+                   (exact at w = 0 and to first order in w)
             euler: (q⁺, ω⁺) ≈ F (q, ω) + G w,
                    F = [[I₄ + T/2 S(ω), T/2 S̄(q)], [0, I₃]],  G = [[T²/4 S̄(q)], [T I₃]]
                    (slide: "I₄ T/2 S(ω)" and G = (T³/4 S(ω) I₄, T I₃) — misprints)

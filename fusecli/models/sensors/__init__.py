@@ -1,0 +1,1 @@
+"""Sensor models: inertial (accelerometer, gyroscope, magnetometer), wheels, GNSS."""

@@ -1,0 +1,26 @@
+"""Direct state measurement kernels ``y = x[idx]`` (GNSS position and the like)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+Array = np.ndarray
+
+
+@njit(cache=True)
+def direct_h(x: Array, idx: Array, p: Array) -> Array:
+    """``y_i = x[idx_i]``."""
+    out = np.empty(idx.shape[0])
+    for i in range(idx.shape[0]):
+        out[i] = x[idx[i]]
+    return out
+
+
+@njit(cache=True)
+def direct_H(x: Array, idx: Array, p: Array) -> Array:
+    """Selection matrix."""
+    H = np.zeros((idx.shape[0], x.shape[0]))
+    for i in range(idx.shape[0]):
+        H[i, idx[i]] = 1.0
+    return H

@@ -1,0 +1,191 @@
+"""Verification loop over every registered motion model (and its variants).
+
+A new model added to the registry is picked up automatically: Jacobians vs central finite
+differences, closed-form discretisation vs solve_ivp, the noise gain G vs the variational
+derivative of the integrated flow, Q symmetric PSD, and both Jacobian routes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from fusecli.models import sampling
+from fusecli.models.registry import MODELS, create_model, motion_models
+
+from ._util import assert_jac_close, fd_jac, integrate, sample_input, sample_state
+
+pytestmark = pytest.mark.filterwarnings("ignore:euler. pitch:RuntimeWarning")
+
+VARIANTS: list[tuple[str, dict]] = [(name, {}) for name in motion_models()]
+VARIANTS += [("kinematic", {"dim": d, "order": o, "input": i})
+             for d in (1, 2, 3) for o in (1, 2, 3) for i in ("noise", "sensed")]
+VARIANTS += [("yaw", {"order": 2}), ("yaw", {"order": 3, "input": "sensed"}),
+             ("quaternion", {"discretization": "euler"}),
+             ("quaternion_double_integrated", {"discretization": "euler"}),
+             ("quaternion_double_integrated", {"discretization": "rk4", "substeps": 8}),
+             ("rigid_body", {"discretization": "euler"})]
+#: variants whose f is only an approximation of the continuous flow
+APPROX = {("quaternion", "euler"), ("quaternion_double_integrated", "euler"),
+          ("quaternion_double_integrated", "rk4"), ("rigid_body", "euler")}
+IDS = [f"{n}-{'-'.join(f'{k}={v}' for k, v in p.items()) or 'default'}" for n, p in VARIANTS]
+SPECIAL_OMEGA = (0.0, 1e-12, 1e-6, 0.7, 6.0)
+
+
+def _approx(name: str, params: dict) -> bool:
+    return (name, params.get("discretization")) in APPROX
+
+
+def _cases(model, rng: np.random.Generator):
+    """(x, u) pairs incl. zero / tiny / large turn rates for models with one."""
+    out = []
+    for k in range(3):
+        x, u = sample_state(model, rng), sample_input(model, rng)
+        out.append((x, u))
+        for om in SPECIAL_OMEGA if k == 0 else ():
+            x2, u2 = x.copy(), u.copy()
+            if "omega" in model.state_names:
+                x2[model.state_names.index("omega")] = om
+            elif "yaw_rate" in model.input_names:
+                u2[model.input_names.index("yaw_rate")] = om
+            elif "omega_x" in model.state_names:
+                i = model.state_names.index("omega_x")
+                x2[i : i + 3] = om * np.array([0.6, -0.0, 0.8])
+            elif model.input_names[:1] == ("gx",):
+                u2 = om * np.array([0.6, 0.0, 0.8])
+            else:
+                continue
+            out.append((x2, u2))
+    return out
+
+
+def test_registry_motion_models_are_all_covered() -> None:
+    """Every registered motion model has a default variant in the loop."""
+    assert {n for n, s in MODELS.items() if s.kind == "motion"} <= {n for n, _ in VARIANTS}
+    assert len(motion_models()) >= 10
+
+
+@pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
+def test_layout_and_shapes(name: str, params: dict) -> None:
+    """Names, units, shapes of a, f, A, Bw, F, G, Q agree with the declared layout."""
+    m = create_model(name, params)
+    n, nu, nw = m.n, len(m.input_names), len(m.noise_names)
+    assert len(m.state_units) == n and len(set(m.state_names)) == n
+    assert nw >= 1
+    x = m.default_state()
+    u = np.zeros(nu)
+    assert m.a(x, u).shape == (n,) and m.f(x, u, None, 0.1).shape == (n,)
+    assert m.A(x, u).shape == (n, n) and m.Bw(x, u).shape == (n, nw)
+    F, G = m.jacobians(x, u, 0.1)
+    assert F.shape == (n, n) and G.shape == (n, nw)
+    assert m.Q(0.1, x, u).shape == (n, n)
+    doc = type(m).__doc__
+    assert "State order" in doc or "state order" in doc
+    assert "Continuous" in doc or "continuous" in doc
+
+
+@pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
+def test_jacobians_vs_finite_differences(name: str, params: dict) -> None:
+    """A, Bw (continuous) and F, G (discrete, at w = 0) equal central differences (rel 1e-6)."""
+    m = create_model(name, params)
+    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    w0 = np.zeros(len(m.noise_names))
+    # rk4's Jacobians are those of the exact flow (the zoh form at w = 0), not of RK4 itself
+    fm = m
+    if params.get("discretization") == "rk4":
+        fm = create_model(name, {**params, "discretization": "zoh"})
+    rel = 1e-6
+    for x, u in _cases(m, rng):
+        assert_jac_close(m.A(x, u), fd_jac(lambda s: m.a(s, u, w0), x), what=f"{name} A")
+        assert_jac_close(m.Bw(x, u), fd_jac(lambda w: m.a(x, u, w), w0), what=f"{name} Bw")
+        for T in (0.01, 0.3, 1.0):
+            F, G = m.jacobians(x, u, T)
+            assert np.all(np.isfinite(F)) and np.all(np.isfinite(G))
+            assert_jac_close(F, fd_jac(lambda s: fm.f(s, u, w0, T), x), rel, f"{name} F T={T}")
+            assert_jac_close(G, fd_jac(lambda w: fm.f(x, u, w, T), w0), rel, f"{name} G T={T}")
+
+
+@pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
+def test_discretisation_vs_solve_ivp(name: str, params: dict) -> None:
+    """Closed-form f(x, u, 0, T) equals the integrated continuous model (rtol 1e-10)."""
+    m = create_model(name, params)
+    rng = np.random.default_rng(7)
+    for x, u in _cases(m, rng):
+        for T in (0.01, 0.2, 1.0, 2.5):
+            ref = integrate(m, x, u, None, T)
+            got = m.f(x, u, None, T)
+            if _approx(name, params):
+                # first-order (euler) or RK4 schemes: error shrinks with T
+                tol = 1e-9 if params.get("discretization") == "rk4" else 1.0
+                if T <= 0.01:
+                    assert np.abs(got - ref).max() < max(tol, 1e-3) * (1 + np.abs(ref).max())
+                continue
+            if name == "euler":  # angles are defined modulo 2π
+                got = ref + (got - ref + np.pi) % (2 * np.pi) - np.pi
+            np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-9,
+                                       err_msg=f"{name} T={T} x={x} u={u}")
+
+
+@pytest.mark.parametrize(("name", "params"), [v for v in VARIANTS if not _approx(*v)],
+                         ids=[i for v, i in zip(VARIANTS, IDS, strict=True) if not _approx(*v)])
+def test_noise_gain_is_derivative_of_flow(name: str, params: dict) -> None:
+    """G = ∂/∂w of the integrated flow with w held constant over the step."""
+    m = create_model(name, params)
+    rng = np.random.default_rng(3)
+    x, u = sample_state(m, rng), sample_input(m, rng)
+    T = 0.6
+    _, G = m.jacobians(x, u, T)
+    w0 = np.zeros(len(m.noise_names))
+    Gn = fd_jac(lambda w: integrate(m, x, u, w, T, rtol=1e-12), w0, h=1e-4)
+    assert_jac_close(G, Gn, rel=1e-6, what=name)
+
+
+@pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
+def test_discretized_linearization_route(name: str, params: dict) -> None:
+    """route=discretized_linearization gives expm-based F, G of (A, Bw); linear: same as exact."""
+    m = create_model(name, params)
+    dl = create_model(name, {**params, "route": "discretized_linearization"})
+    rng = np.random.default_rng(5)
+    x, u = sample_state(m, rng), sample_input(m, rng)
+    T = 0.05
+    F, G = dl.jacobians(x, u, T)
+    F2, G2 = sampling.zoh(m.A(x, u), m.Bw(x, u), T)
+    np.testing.assert_allclose(F, F2, atol=1e-12)
+    np.testing.assert_allclose(G, G2, atol=1e-12)
+    Fe, Ge = m.jacobians(x, u, T)
+    if m.linear:
+        np.testing.assert_allclose(F, Fe, atol=1e-12)
+        np.testing.assert_allclose(G, Ge, atol=1e-12)
+    # the routes agree to first order: the F difference shrinks like T²
+    Fs, _ = dl.jacobians(x, u, T / 4)
+    Fes, _ = m.jacobians(x, u, T / 4)
+    d1, d2 = np.abs(F - Fe).max(), np.abs(Fs - Fes).max()
+    assert d2 <= d1 / 8 + 1e-12 or (d1 < 1e-12 and d2 < 1e-12)
+
+
+@pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
+def test_process_noise(name: str, params: dict) -> None:
+    """Q(T) is symmetric PSD for all three methods, and TQ/TGQGT → Van Loan as T → 0."""
+    rng = np.random.default_rng(11)
+    models = {k: create_model(name, {**params, "noise_discretization": k, "noise": 0.3})
+              for k in ("TQ", "TGQGT", "van_loan")}
+    m = models["van_loan"]
+    x, u = sample_state(m, rng), sample_input(m, rng)
+    for T in (1e-3, 0.1):
+        Qv = m.Q(T, x, u)
+        for method, mm in models.items():
+            Q = mm.Q(T, x, u)
+            np.testing.assert_allclose(Q, Q.T, atol=1e-14)
+            assert np.linalg.eigvalsh(Q).min() > -1e-12 * max(1.0, np.abs(Q).max()), method
+            if T == 1e-3:
+                assert np.abs(Q - Qv).max() <= 0.02 * np.abs(Qv).max(), method
+    # Van Loan against the defining integral
+    T = 0.1
+    A, Bw = m.A(x, u), m.Bw(x, u)
+    taus = np.linspace(0.0, T, 401)
+    vals = [sla.expm(A * s) @ Bw @ (0.3 * np.eye(Bw.shape[1])) @ Bw.T @ sla.expm(A * s).T
+            for s in taus]
+    from scipy.integrate import simpson
+
+    np.testing.assert_allclose(m.Q(T, x, u), simpson(vals, x=taus, axis=0), atol=1e-11)
