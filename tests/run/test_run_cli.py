@@ -1,0 +1,101 @@
+"""``fuse run`` end to end on the shipped sample log: outputs, accuracy, pipelines, failures."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.helpers import run_cli
+
+FUSE = [sys.executable, "-m", "fusecli"]
+
+
+@pytest.fixture(scope="module")
+def ahrs_out(tmp_path_factory, ):
+    from tests.conftest import REPO
+
+    out = tmp_path_factory.mktemp("ahrs")
+    r = run_cli(["run", str(REPO / "configs/ahrs.yaml"), str(REPO / "sample_logs/phone.csv"),
+                 "-o", str(out), "--no-rerun", "--quiet"])
+    assert r.code == 0, r.err
+    return out
+
+
+def test_outputs_written(ahrs_out):
+    assert {p.name for p in ahrs_out.iterdir()} == {"trajectory.csv", "trajectory.tum",
+                                                     "report.json"}
+    report = json.loads((ahrs_out / "report.json").read_text())
+    assert report["model"] == "attitude" and report["filter"]["smoother"] == "rts"
+    assert report["sensors"]["acc"]["updates"] == 6000
+    assert report["sensors"]["mag"]["rejected"] > 0  # the simulated disturbance is gated out
+    assert len(report["rest_intervals_s"]) >= 1
+
+
+def test_accuracy_on_simulated_sample(ahrs_out, repo):
+    r = run_cli(["evaluate", str(ahrs_out / "trajectory.csv"),
+                 str(repo / "sample_logs/phone.truth.csv"), "--json"])
+    assert r.code == 0, r.err
+    s = json.loads(r.out)
+    assert s["attitude_total_deg"] < 1.0 and s["attitude_inclination_deg"] < 1.0
+
+
+def test_quaternion_std_columns_are_consistent(ahrs_out):
+    data = np.genfromtxt(ahrs_out / "trajectory.csv", delimiter=",", names=True)
+    q = np.column_stack([data[c] for c in ("qw", "qx", "qy", "qz")])
+    np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-9)
+    assert np.all(data["std_heading"] > 0) and np.all(np.isfinite(data["std_qx"]))
+
+
+def test_stdin_to_stdout_pipeline(repo):
+    cmd = (f"cat {repo / 'sample_logs/phone.csv'} | {' '.join(FUSE)} run "
+           f"{repo / 'configs/imu.yaml'} - -o - --quiet | head -3")
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", cmd], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert len(lines) == 3 and lines[0].startswith("t,qw,qx,qy,qz,bgx")
+
+
+def test_print_config_resolves_overrides(repo):
+    r = run_cli(["run", str(repo / "configs/ahrs.yaml"), "--print-config",
+                 "--set", "filter.smoother=none", "--set", "output.rate=10"])
+    assert r.code == 0
+    assert "smoother: none" in r.out and "rate: 10" in r.out
+
+
+def test_failed_run_keeps_previous_outputs(tmp_path, repo):
+    out = tmp_path / "out"
+    r = run_cli(["run", str(repo / "configs/imu.yaml"), str(repo / "sample_logs/phone.csv"),
+                 "-o", str(out), "--no-rerun", "-q"])
+    assert r.code == 0, r.err
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z\n0,0,0,9.8,0,0,0\n0.01,0,0,x,0,0,0\n")
+    r = run_cli(["run", str(repo / "configs/imu.yaml"), str(bad), "-o", str(out), "--no-rerun"])
+    assert r.code == 2 and "bad.csv:3" in r.err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_output_rate_decimates(tmp_path, repo):
+    out = tmp_path / "o"
+    r = run_cli(["run", str(repo / "configs/imu.yaml"), str(repo / "sample_logs/phone.csv"),
+                 "-o", str(out), "--no-rerun", "-q", "--set", "output.rate=10"])
+    assert r.code == 0, r.err
+    t = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)["t"]
+    assert 590 <= t.size <= 601
+    assert np.median(np.diff(t)) == pytest.approx(0.1, abs=1e-6)
+
+
+@pytest.mark.parametrize(("override", "match"), [
+    ("sensors.speed.role=measurement", "'speed'"),
+    ("model.params.gyro_nosie=0.1", "did you mean 'gyro_noise'"),
+    ("filter.type=particle", "valid choices: ekf, ukf, pf"),
+])
+def test_config_errors(override, match, repo):
+    r = run_cli(["run", str(repo / "configs/imu.yaml"), str(repo / "sample_logs/phone.csv"),
+                 "-o", "-", "--set", override])
+    assert r.code == 2 and match in r.err, r.err
