@@ -88,6 +88,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
 from fusecli.errors import InputError, NumericalError
 from fusecli.filters import attitude_kernel as ak
 
