@@ -104,7 +104,11 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
         result.rests = [(int(a), int(b)) for a, b in rests.intervals_ns]
         result.standstill_stat = (rests.t_ns, rests.statistic, float(np.median(rests.threshold)))
     result.warnings.extend(log.warnings)
+    reference = compare_with_reference(result, log)
+    if reference is not None:
+        result.truth["ori"] = (log["ori"].t_ns, log["ori"].values)
     result.report.update({
+        "reference_orientation": reference,
         "config": cfg.source,
         "logs": list(logs),
         "model": cfg.model_name,
@@ -116,6 +120,21 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
         "timings": timings,
     })
     return result
+
+
+def compare_with_reference(result: RunResult, log: SensorLog) -> dict[str, Any] | None:
+    """RMS attitude difference to the log's own orientation stream ``ori`` (a device's estimate,
+    a loose reference, not truth), or None when there is none."""
+    if result.quaternion is None or "ori" not in log or len(log["ori"]) < 2:
+        return None
+    from fusecli.evaluate import score
+
+    ori = log["ori"]
+    s = score(result.t_ns, result.quaternion, None, ori.t_ns, ori.values, None)
+    return {"stream": "ori", "samples": s.samples, "rms_total_deg": s.attitude_total_deg,
+            "rms_heading_deg": s.attitude_heading_deg,
+            "rms_inclination_deg": s.attitude_inclination_deg,
+            "note": "difference to the device's own estimate, not an error against truth"}
 
 
 def _calibration_summary(calib: Any) -> dict[str, Any]:

@@ -1,0 +1,19 @@
+# AHRS for logs of the LiU "Sensor Fusion" Android app (t_ms TAG values…; ACC m/s², GYR rad/s,
+# MAG µT, ORI the phone's own quaternion). The app's users start with the phone lying still:
+# auto-calibration takes the gyro bias from that rest (and fits the magnetometer ellipsoid when
+# the log turns the phone enough). The phone's ORI stream is compared with the estimate in
+# report.json (a loose reference, not truth) and shown beside it in the recording.
+#   fuse run configs/sfapp_ahrs.yaml ../shared/data/sfapp/rotation.txt -o out/
+input:
+  format: sfapp
+calibration:
+  auto: true
+model:
+  name: attitude
+sensors:
+  gyr: {role: input}
+  acc: {gate: 0.999}
+  mag: {gate: 0.9999}
+filter:
+  type: ekf
+  smoother: rts
