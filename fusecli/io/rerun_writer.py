@@ -194,13 +194,15 @@ def _lines(
     names: Sequence[str],
     *,
     colors: Sequence[tuple[int, ...]] | None = None,
-    width: float | None = None,
+    width: float | Sequence[float] | None = None,
     aggregation: str | None = None,
 ) -> None:
+    if isinstance(width, int | float):
+        width = [float(width)] * len(names)
     rec.log(entity, rr.SeriesLines(
         names=list(names),
         colors=colors,
-        widths=[width] * len(names) if width is not None else None,
+        widths=width,
         aggregation_policy=aggregation,
     ), static=True)
 
@@ -277,15 +279,14 @@ def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
     if r.quaternion is not None or pos is not None:
         axis = max(0.3, 0.05 * extent) if pos is not None else 1.0
         rec.log("world/body", rr.TransformAxes3D(axis), static=True)
-        translation = pos if pos is not None else np.zeros((r.n, 3))
-        if r.quaternion is not None:
-            xyzw = np.asarray(r.quaternion, np.float64)[:, [1, 2, 3, 0]]
+        xyzw = None if r.quaternion is None else np.asarray(r.quaternion)[:, [1, 2, 3, 0]]
+        if xyzw is not None and pos is not None:
             _send(rec, "world/body", r.t_ns,
-                  lambda q, p: rr.Transform3D.columns(quaternion=q, translation=p),
-                  xyzw, translation)
+                  lambda q, p: rr.Transform3D.columns(quaternion=q, translation=p), xyzw, pos)
+        elif xyzw is not None:  # attitude only: the body turns at the origin
+            _send(rec, "world/body", r.t_ns, lambda q: rr.Transform3D.columns(quaternion=q), xyzw)
         else:
-            _send(rec, "world/body", r.t_ns,
-                  lambda p: rr.Transform3D.columns(translation=p), translation)
+            _send(rec, "world/body", r.t_ns, lambda p: rr.Transform3D.columns(translation=p), pos)
     if r.gnss_enu is not None and len(r.gnss_enu[0]):
         rec.log("world/gnss", rr.Points3D(np.asarray(r.gnss_enu[1], np.float64)[:, :3],
                                           colors=[(40, 180, 220)], radii=[-2.0]), static=True)
@@ -299,36 +300,48 @@ def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
             break
 
 
+def logged_state_groups(r: RunResult) -> dict[str, list[tuple[int, str]]]:
+    """The state groups written under ``estimate/state``: those not equal to a logged bias."""
+    groups = state_groups(r.state_names)
+    if not r.biases or not r.n:
+        return groups
+    means = [np.asarray(m, np.float64).reshape(r.n, -1) for m, _ in r.biases.values()]
+    x = np.asarray(r.x)
+    return {label: members for label, members in groups.items()
+            if not any(m.shape[1] == len(members)
+                       and np.array_equal(x[:, [i for i, _ in members]], m, equal_nan=True)
+                       for m in means)}
+
+
 def _log_estimate(rec: rr.RecordingStream, r: RunResult) -> None:
     if r.n:
         x = np.asarray(r.x, np.float64)
-        std = np.asarray(r.std, np.float64) if r.std is not None else None
         fx = np.asarray(r.filtered_x, np.float64) if r.filtered_x is not None else None
-        for label, members in state_groups(r.state_names).items():
+        for label, members in logged_state_groups(r).items():
             idx = [i for i, _ in members]
             comps = [c for _, c in members]
             part = entity_part(label)
-            colors = _axis_colors(comps)
-            _lines(rec, f"estimate/state/{part}", comps, colors=colors)
+            _lines(rec, f"estimate/state/{part}", comps, colors=_axis_colors(comps))
             _scalars(rec, f"estimate/state/{part}", r.t_ns, x[:, idx])
-            if std is not None and std.shape == x.shape:
-                _lines(rec, f"estimate/std/{part}", [f"σ {c}" for c in comps], colors=colors)
-                _scalars(rec, f"estimate/std/{part}", r.t_ns, std[:, idx])
             if fx is not None and fx.shape == x.shape:
                 _lines(rec, f"estimate/filtered/{part}", [f"filtered {c}" for c in comps],
                        colors=_axis_colors(comps, 110), width=1.0)
                 _scalars(rec, f"estimate/filtered/{part}", r.t_ns, fx[:, idx])
+        if r.std is not None and np.shape(r.std) == x.shape:
+            # one entity for all σ: far less per-row overhead than one entity per group
+            _lines(rec, "estimate/std", [f"σ {n}" for n in r.state_names])
+            _scalars(rec, "estimate/std", r.t_ns, r.std)
     for name, (mean, sd) in r.biases.items():
         mean = np.asarray(mean, np.float64).reshape(r.n, -1)
         sd = np.asarray(sd, np.float64).reshape(mean.shape)
         comps = ["x", "y", "z"] if mean.shape[1] == 3 else [str(i) for i in range(mean.shape[1])]
-        base = f"estimate/bias/{entity_part(name)}"
-        _lines(rec, f"{base}/mean", comps, colors=_axis_colors(comps), width=2.0)
-        _scalars(rec, f"{base}/mean", r.t_ns, mean)
-        for part, sign, tag in (("upper", 1.0, "+σ"), ("lower", -1.0, "−σ")):
-            _lines(rec, f"{base}/{part}", [f"{c}{tag}" for c in comps],
-                   colors=_axis_colors(comps, 120), width=1.0)
-            _scalars(rec, f"{base}/{part}", r.t_ns, mean + sign * sd)
+        k = len(comps)
+        colors = _axis_colors(comps) or [(90, 90, 200, 255)] * k
+        faint = [(*c[:3], 110) for c in colors]
+        entity = f"estimate/bias/{entity_part(name)}"
+        _lines(rec, entity, [*comps, *(f"{c}+σ" for c in comps), *(f"{c}−σ" for c in comps)],
+               colors=[*colors, *faint, *faint], width=[2.0] * k + [1.0] * 2 * k)
+        _scalars(rec, entity, r.t_ns, np.hstack([mean, mean + sd, mean - sd]))
 
 
 def _log_innovations(rec: rr.RecordingStream, r: RunResult) -> None:
@@ -442,7 +455,7 @@ def build_blueprint(r: RunResult) -> rrb.Blueprint:
     truth_used: set[str] = set()
     if r.n:
         views = []
-        for label in state_groups(r.state_names):
+        for label in logged_state_groups(r):
             part = entity_part(label)
             ents = [f"estimate/state/{part}", f"estimate/filtered/{part}"]
             if label in r.truth:
@@ -452,6 +465,8 @@ def build_blueprint(r: RunResult) -> rrb.Blueprint:
         rest = [f"truth/{entity_part(n)}" for n in r.truth if n not in truth_used]
         if rest:
             views.append(_series_view("truth", rest))
+        if r.std is not None:
+            views.append(_series_view("σ of all states", ["estimate/std"]))
         tabs.append(_stack("Estimate", views))
     if r.biases:
         tabs.append(_stack("Biases ±σ", [
