@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from abc import ABC
 from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, NamedTuple
 
@@ -156,7 +155,7 @@ def validate_choices(params: Any, where: str | None = None) -> None:
             check_choice(params, fld.name, where)
 
 
-class MotionModel(ABC):
+class MotionModel:
     """Base of all motion models; subclasses set the attributes and ``kernels``."""
 
     name: ClassVar[str] = ""
@@ -293,7 +292,7 @@ class MotionModel(ABC):
         return "\n".join(lines)
 
 
-class SensorModel(ABC):
+class SensorModel:
     """Base of all sensor models ``y = h(x, u) + e``; bind to a state layout by name."""
 
     name: ClassVar[str] = ""

@@ -229,10 +229,7 @@ def quat_log(q: Array) -> Array:
     if w < 0:
         w, x, y, z = -w, -x, -y, -z
     nv = math.sqrt(x * x + y * y + z * z)
-    if nv < 1e-12:
-        k = 2.0 / w
-    else:
-        k = 2.0 * math.atan2(nv, w) / nv
+    k = 2.0 / w if nv < 1e-12 else 2.0 * math.atan2(nv, w) / nv
     return np.array([k * x, k * y, k * z])
 
 
@@ -366,7 +363,7 @@ def euler_rate_matrix_jac(phi: float, theta: float, omega: Array) -> Array:
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st, tt = math.cos(theta), math.sin(theta), math.tan(theta)
     sec2 = 1.0 / (ct * ct)
-    wx, wy, wz = omega[0], omega[1], omega[2]
+    wy, wz = omega[1], omega[2]
     J = np.zeros((3, 3))
     J[0, 0] = cf * tt * wy - sf * tt * wz
     J[0, 1] = sec2 * (sf * wy + cf * wz)

@@ -185,7 +185,7 @@ def expm_nb(M: Array) -> Array:
         norm = max(norm, s)
     k = 0
     if norm > 0.5:
-        k = int(math.ceil(math.log2(norm / 0.5)))
+        k = math.ceil(math.log2(norm / 0.5))
     A = M / (2.0**k)
     E = np.eye(n)
     term = np.eye(n)

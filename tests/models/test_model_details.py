@@ -1,4 +1,4 @@
-"""Model-specific checks: lecture misprints, limits (ω → 0), quaternion forms, 22-state reduction."""
+"""Model-specific checks: lecture misprints, ω → 0 limits, quaternion forms, 22-state reduction."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ SETTINGS = settings(max_examples=25, deadline=None)
 @pytest.mark.parametrize("name", ["ct_cartesian", "ct_polar", "odometry"])
 @pytest.mark.parametrize("om", [0.0, 1e-12, 1e-6])
 def test_turn_rate_to_zero(name: str, om: float) -> None:
-    """At ω = 0, 1e-12, 1e-6 the CT/odometry step is finite and continuous with the straight line."""
+    """At ω = 0, 1e-12, 1e-6 the CT/odometry step is finite and close to the straight line."""
     m = create_model(name)
     T = 0.5
     if name == "odometry":
@@ -210,7 +210,7 @@ def test_euler_step_matches_scipy(e: tuple, w: tuple) -> None:
 
 
 def test_euler_gimbal_lock_warns_or_refuses() -> None:
-    """Within gimbal_margin of θ = ±π/2 the model warns (default) or raises, pointing to quaternion."""
+    """Near θ = ±π/2 the model warns (default) or raises, pointing to the quaternion model."""
     x = np.array([0.1, np.pi / 2 - 0.01, 0.2])
     with pytest.warns(RuntimeWarning, match="quaternion"):
         create_model("euler").f(x, np.zeros(3), None, 0.01)

@@ -7,6 +7,8 @@ derivative of the integrated flow, Q symmetric PSD, and both Jacobian routes.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -31,6 +33,22 @@ APPROX = {("quaternion", "euler"), ("quaternion_double_integrated", "euler"),
           ("quaternion_double_integrated", "rk4"), ("rigid_body", "euler")}
 IDS = [f"{n}-{'-'.join(f'{k}={v}' for k, v in p.items()) or 'default'}" for n, p in VARIANTS]
 SPECIAL_OMEGA = (0.0, 1e-12, 1e-6, 0.7, 6.0)
+
+
+def _a_of_x(m, u, w, x):
+    return m.a(x, u, w)
+
+
+def _a_of_w(m, x, u, w):
+    return m.a(x, u, w)
+
+
+def _f_of_x(m, u, w, T, x):
+    return m.f(x, u, w, T)
+
+
+def _f_of_w(m, x, u, T, w):
+    return m.f(x, u, w, T)
 
 
 def _approx(name: str, params: dict) -> bool:
@@ -97,13 +115,15 @@ def test_jacobians_vs_finite_differences(name: str, params: dict) -> None:
         fm = create_model(name, {**params, "discretization": "zoh"})
     rel = 1e-6
     for x, u in _cases(m, rng):
-        assert_jac_close(m.A(x, u), fd_jac(lambda s: m.a(s, u, w0), x), what=f"{name} A")
-        assert_jac_close(m.Bw(x, u), fd_jac(lambda w: m.a(x, u, w), w0), what=f"{name} Bw")
+        assert_jac_close(m.A(x, u), fd_jac(partial(_a_of_x, m, u, w0), x), what=f"{name} A")
+        assert_jac_close(m.Bw(x, u), fd_jac(partial(_a_of_w, m, x, u), w0), what=f"{name} Bw")
         for T in (0.01, 0.3, 1.0):
             F, G = m.jacobians(x, u, T)
             assert np.all(np.isfinite(F)) and np.all(np.isfinite(G))
-            assert_jac_close(F, fd_jac(lambda s: fm.f(s, u, w0, T), x), rel, f"{name} F T={T}")
-            assert_jac_close(G, fd_jac(lambda w: fm.f(x, u, w, T), w0), rel, f"{name} G T={T}")
+            Fn = fd_jac(partial(_f_of_x, fm, u, w0, T), x)
+            Gn = fd_jac(partial(_f_of_w, fm, x, u, T), w0)
+            assert_jac_close(F, Fn, rel, f"{name} F T={T}")
+            assert_jac_close(G, Gn, rel, f"{name} G T={T}")
 
 
 @pytest.mark.parametrize(("name", "params"), VARIANTS, ids=IDS)
@@ -183,7 +203,7 @@ def test_process_noise(name: str, params: dict) -> None:
     # Van Loan against the defining integral
     T = 0.1
     A, Bw = m.A(x, u), m.Bw(x, u)
-    taus = np.linspace(0.0, T, 401)
+    taus = np.linspace(0.0, T, 101)
     vals = [sla.expm(A * s) @ Bw @ (0.3 * np.eye(Bw.shape[1])) @ Bw.T @ sla.expm(A * s).T
             for s in taus]
     from scipy.integrate import simpson

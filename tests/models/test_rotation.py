@@ -153,8 +153,11 @@ def test_conversion_jacobians(q: np.ndarray, e: np.ndarray, w: np.ndarray) -> No
                                    atol=1e-6 * (1 + np.abs(En).max()))
     R = rot.quat_to_rotmat(q)
     if abs(R[2, 0]) < 0.99:
-        Jn = np.column_stack([(rot.quat_to_euler(q + h * d) - rot.quat_to_euler(q - h * d))
-                              / (2 * h) for d in np.eye(4)])
+        def dif(d: np.ndarray) -> np.ndarray:
+            diff = rot.quat_to_euler(q + h * d) - rot.quat_to_euler(q - h * d)
+            return ((diff + np.pi) % (2 * np.pi) - np.pi) / (2 * h)  # across the ±π cut
+
+        Jn = np.column_stack([dif(d) for d in np.eye(4)])
         np.testing.assert_allclose(rot.quat_to_euler_jac(q), Jn, atol=1e-6)
     dR = rot.dR_dq(q)
     for j in range(4):

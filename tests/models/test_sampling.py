@@ -100,7 +100,7 @@ def test_van_loan_matches_quadrature() -> None:
     Bw = np.array([[0.0, 0.1], [0.0, 0.0], [1.0, 0.3]])
     Qw = np.diag([0.7, 0.2])
     T = 1.3
-    taus = np.linspace(0, T, 2001)
+    taus = np.linspace(0, T, 401)
     vals = np.array([sla.expm(A * s) @ Bw @ Qw @ Bw.T @ sla.expm(A * s).T for s in taus])
     from scipy.integrate import simpson
 

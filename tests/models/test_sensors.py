@@ -119,7 +119,7 @@ def test_wgs84_known_points_and_roundtrip() -> None:
     lat = rng.uniform(-89.9, 89.9, 50)
     lon = rng.uniform(-180, 180, 50)
     alt = rng.uniform(-100, 9000, 50)
-    la, lo, al = gnss.ecef_to_lla(gnss.lla_to_ecef(np.deg2rad(lat), np.deg2rad(lon), alt))
+    la, _, al = gnss.ecef_to_lla(gnss.lla_to_ecef(np.deg2rad(lat), np.deg2rad(lon), alt))
     np.testing.assert_allclose(np.rad2deg(la), lat, atol=1e-10)
     np.testing.assert_allclose(al, alt, atol=1e-6)
     frame = gnss.LocalENU(58.4, 15.6, 80.0)
@@ -176,7 +176,7 @@ def test_teeth_counting_constant_speed() -> None:
 
 
 def test_tooth_offsets_add_error_and_ramp_is_tracked() -> None:
-    """Uneven teeth give a speed ripple; an accelerating wheel is tracked with lag ≤ one interval."""
+    """Uneven teeth give a speed ripple; an accelerating wheel is tracked within 2 %."""
     n_cog, Tc = 48, 1e-6
     t = np.linspace(0, 2.0, 20001)
     samples = np.arange(0.05, 2.0, 0.01)

@@ -19,12 +19,11 @@ The continuous A matrices and the X updates are correct as printed.
 from __future__ import annotations
 
 import cmath
-import dataclasses
 
 import numpy as np
 from numba import njit
 
-from fusecli.models.base import MotionKernels, MotionModel, MotionParams
+from fusecli.models.base import MotionKernels, MotionModel
 from fusecli.models.sampling import phi012
 
 Array = np.ndarray

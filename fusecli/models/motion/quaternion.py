@@ -108,7 +108,7 @@ class _QuatNorm:
             x[s] = quat_normalize(x[s])
         return x
 
-    def norm_sensor(self):  # noqa: ANN201 - avoids an import cycle in the annotation
+    def norm_sensor(self):
         """The virtual measurement ``qᵀq = 1`` bound to this state layout, or None."""
         if self.params.norm != "virtual_measurement":
             return None
@@ -208,7 +208,8 @@ def qdi_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
         F[:4, :4] = quat_right(quat_exp(r))
         D = quat_left(q) @ quat_exp_jac(r)
         F[:4, 4:] = D * T
-        G[:4, :] = 0.5 * (quat_left(quat_mul(q, quat_exp(r)))[:, 1:].copy() @ rate_noise_gain(om, T))
+        Lqd = quat_left(quat_mul(q, quat_exp(r)))[:, 1:].copy()
+        G[:4, :] = 0.5 * (Lqd @ rate_noise_gain(om, T))
     for i in range(3):
         G[4 + i, i] = T
     return F, G

@@ -16,11 +16,11 @@ from numba import njit
 from fusecli.models.base import MotionKernels, MotionModel, MotionParams, param
 from fusecli.models.motion.kinematics import kin_jac
 from fusecli.models.motion.quaternion import (
-    NORM_CHOICES,
     _DISC,
+    NORM_CHOICES,
     _QuatNorm,
-    qdi_a,
     qdi_A,
+    qdi_a,
     qdi_f,
     qdi_jac,
 )

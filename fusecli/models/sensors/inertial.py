@@ -1,4 +1,4 @@
-"""Inertial sensor models: accelerometer, magnetometer, gyroscope, and the quaternion-norm pseudo-sensor.
+"""Inertial sensor models: accelerometer, magnetometer, gyroscope, quaternion-norm pseudo-sensor.
 
 Lecture 5, "Sensor model for kinematic model". The slide writes ``y_acc = R(q)(a − g) + b``
 and ``y_mag = R(q) m + b`` with R(q) mapping world to body. fuse's state quaternion is
