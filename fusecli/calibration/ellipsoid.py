@@ -29,6 +29,7 @@ and what was dropped is listed in ``unobservable``; nothing is silently extrapol
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -83,10 +84,31 @@ class EllipsoidFit:
     magnitude_estimated: bool
     unobservable: list[str] = field(default_factory=list)
     plane_normal: np.ndarray | None = None
+    #: per-axis nonlinearity d ← d + s (k2 (d/s)² + k3 (d/s)³) of d = y − b (zeros: linear)
+    nonlinear_k2: np.ndarray | None = None
+    nonlinear_k3: np.ndarray | None = None
+    nonlinear_scale: float = 1.0
+    nonlinear_note: str = ""
 
     def apply(self, y: np.ndarray) -> np.ndarray:
-        """Calibrated samples W (y − b)."""
-        return (np.asarray(y, dtype=np.float64) - self.offset) @ self.W.T
+        """Calibrated samples W n(y − b), n the (optional) per-axis nonlinearity."""
+        d = np.asarray(y, dtype=np.float64) - self.offset
+        return apply_nonlinearity(d, self.nonlinear_k2, self.nonlinear_k3,
+                                  self.nonlinear_scale) @ self.W.T
+
+
+def apply_nonlinearity(d: np.ndarray, k2: np.ndarray | None, k3: np.ndarray | None,
+                       scale: float) -> np.ndarray:
+    """d + s·(k2 ⊙ (d/s)² + k3 ⊙ (d/s)³): the per-axis polynomial correction (identity if None)."""
+    if k2 is None and k3 is None:
+        return d
+    u = d / scale
+    out = d.copy()
+    if k2 is not None:
+        out += scale * np.asarray(k2) * u * u
+    if k3 is not None:
+        out += scale * np.asarray(k3) * u * u * u
+    return out
 
 
 def norm_spread(y: np.ndarray) -> float:
@@ -388,6 +410,83 @@ def fit_ellipsoid(
     last["unobservable"] = dropped
     fit = EllipsoidFit(**last)
     return fit
+
+
+def _nl_unpack(p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    L = np.zeros((3, 3))
+    L[np.tril_indices(3)] = p[3:9]
+    return p[:3], L, p[9:12], p[12:15]
+
+
+def _nl_fit(y: np.ndarray, b: np.ndarray, M: np.ndarray, scale: float,
+            f_scale: float) -> np.ndarray:
+    """Least-squares fit of (b, L, k2, k3) on ‖Lᵀ n(y − b)‖ = 1 from a linear start."""
+
+    def res(p: np.ndarray) -> np.ndarray:
+        bb, L, k2, k3 = _nl_unpack(p)
+        d = apply_nonlinearity(y - bb, k2, k3, scale)
+        return np.linalg.norm(d @ L, axis=1) - 1.0
+
+    p0 = np.concatenate([b, np.linalg.cholesky(M)[np.tril_indices(3)], np.zeros(6)])
+    return least_squares(res, p0, loss="soft_l1", f_scale=f_scale, method="trf",
+                         x_scale="jac").x
+
+
+def _nl_spread(y: np.ndarray, p: np.ndarray, scale: float) -> float:
+    bb, L, k2, k3 = _nl_unpack(p)
+    return norm_spread(apply_nonlinearity(y - bb, k2, k3, scale) @ L)
+
+
+def with_nonlinearity(fit: EllipsoidFit, y: np.ndarray, *, min_gain: float = 0.03,
+                      block_s: int = 500) -> EllipsoidFit:
+    """Add a per-axis quadratic + cubic nonlinearity when it generalises; else return ``fit``.
+
+    Beyond the ellipsoid (which only describes a linear sensor), real magnetometers show small
+    direction-dependent odd/even-order errors. The extended model is kept only when, fitted on
+    alternating blocks of ``block_s`` samples and tested on the other blocks, it lowers the
+    held-out norm spread by at least ``min_gain`` (relative) in both folds — so it is chosen for
+    the sensor, not for one recording's noise.
+    """
+    if fit.model != "full" or fit.plane_normal is not None:
+        return fit
+    y = np.asarray(y, dtype=np.float64)
+    y = y[np.isfinite(y).all(axis=1)]
+    M = (fit.W / fit.magnitude).T @ (fit.W / fit.magnitude)
+    scale = float(1.0 / np.sqrt(np.trace(M) / 3))
+    r0 = np.linalg.norm((y - fit.offset) @ (fit.W.T / fit.magnitude), axis=1) - 1.0
+    f_scale = max(3.0 * 1.4826 * float(np.median(np.abs(r0 - np.median(r0)))), 1e-9)
+    block = (np.arange(len(y)) // block_s) % 2 == 0
+    gains = []
+    for train in (block, ~block):
+        if train.sum() < 200 or (~train).sum() < 200:
+            return fit
+        lin = fit_ellipsoid(y[train], models=("full",))
+        if lin.model != "full":
+            return fit
+        Ml = (lin.W / lin.magnitude).T @ (lin.W / lin.magnitude)
+        p = _nl_fit(y[train], lin.offset, Ml, scale, f_scale)
+        before = norm_spread(lin.apply(y[~train]))
+        after = _nl_spread(y[~train], p, scale)
+        gains.append(1.0 - after / before)
+    if min(gains) < min_gain:
+        return fit
+    p = _nl_fit(y, fit.offset, M, scale, f_scale)
+    b, L, k2, k3 = _nl_unpack(p)
+    W0 = _sym_sqrt(L @ L.T)
+    W = fit.magnitude * W0 if not fit.magnitude_estimated else float(
+        np.linalg.det(W0) ** (-1.0 / 3)) * W0
+    B = fit.magnitude if not fit.magnitude_estimated else float(np.linalg.det(W0) ** (-1 / 3))
+    cal = apply_nonlinearity(y - b, k2, k3, scale) @ W.T
+    r = np.linalg.norm(cal, axis=1) - B
+    med, sig = np.median(r), 1.4826 * np.median(np.abs(r - np.median(r)))
+    out = np.abs(r - med) > 3 * max(sig, 1e-12)
+    note = (f"per-axis quadratic+cubic nonlinearity kept: held-out spread "
+            f"{100 * min(gains):.1f}–{100 * max(gains):.1f} % lower in 2-fold block validation")
+    return dataclasses.replace(
+        fit, offset=b, W=W, magnitude=B, spread_after=norm_spread(cal),
+        residual_std=float(np.std(r)), spread_inliers=norm_spread(cal[~out]),
+        n_outliers=int(out.sum()), nonlinear_k2=k2, nonlinear_k3=k3, nonlinear_scale=scale,
+        nonlinear_note=note)
 
 
 def _fitz_ellipse(y2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from fusecli.calibration.ellipsoid import NotCalibratableError, fit_ellipsoid
+from fusecli.calibration.ellipsoid import NotCalibratableError, fit_ellipsoid, with_nonlinearity
 from fusecli.calibration.noise import (
     allan_deviation,
     allan_parameters,
@@ -26,6 +26,7 @@ from fusecli.calibration.result import (
     Calibration,
     InertialCalibration,
     MagCalibration,
+    MagNonlinear,
     WheelCalibration,
     from_ellipsoid,
 )
@@ -196,6 +197,12 @@ def calibrate_log(
                         "field_magnitude_estimated": fit.magnitude_estimated,
                     },
                 )
+                nl = with_nonlinearity(fit, m)
+                if nl is not fit:
+                    c.mag.nonlinear = MagNonlinear(
+                        nl.offset, nl.W, nl.nonlinear_k2, nl.nonlinear_k3, nl.nonlinear_scale,
+                        spread_after=nl.spread_after, note=nl.nonlinear_note)
+                    say(f"mag: nonlinear extension, spread → {nl.spread_after:.4f}")
             say(f"mag: {fit.model} fit, spread {fit.spread_before:.4f} → {fit.spread_after:.4f}")
         except NotCalibratableError as err:
             c.not_calibrated["mag"] = err.message

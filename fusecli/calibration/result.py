@@ -5,7 +5,10 @@ Parameters use the x-io Fusion form so they carry to firmware:
 * inertial (``gyr``, ``acc``): ``calibrated = misalignment @ (sensitivity * (raw − offset))``;
   the gyro offset may vary in time (``bias_track``: knots ``t_s`` on the log's time axis and
   ``offset`` rows, linear in between, held outside);
-* magnetometer: ``calibrated = soft_iron @ (raw − hard_iron)``;
+* magnetometer: ``calibrated = soft_iron @ (raw − hard_iron)``; when a per-axis polynomial
+  nonlinearity generalises (block cross-validation), a ``nonlinear`` sub-section holds fuse's
+  extended fit (its own hard/soft iron plus k2, k3, scale), which fuse applies in preference —
+  firmware without it uses the plain x-io fields;
 * wheels: per-wheel ``radius`` (m) beside the ``nominal_radius`` the log's angular speeds were
   computed with; applying scales each wheel's rad/s by radius/nominal so a model with the
   nominal radius sees the calibrated speed.
@@ -19,7 +22,8 @@ Schema (every section optional; ``not_calibrated`` says what is missing and why)
     sources: [log paths]
     gyr:  {offset, offset_std, sensitivity, misalignment, noise_std, bias_track?, allan?}
     acc:  {offset, offset_std, sensitivity, misalignment, noise_std?, quality}
-    mag:  {hard_iron, hard_iron_std, soft_iron, field_magnitude, quality}
+    mag:  {hard_iron, hard_iron_std, soft_iron, field_magnitude, quality,
+           nonlinear?: {hard_iron, soft_iron, k2, k3, scale, spread_after, note}}
     wheels: {nominal_radius, radius: {name: m}, radius_std: {name: m}, ratio, quality}
     standstill: {intervals_s, noise_source, params}
     not_calibrated: {what: why}
@@ -69,17 +73,41 @@ class InertialCalibration:
 
 
 @dataclass
+class MagNonlinear:
+    """fuse's extended magnetometer model: soft_iron @ n(raw − hard_iron), with the per-axis
+    polynomial n(d) = d + scale·(k2 ⊙ (d/scale)² + k3 ⊙ (d/scale)³), fitted jointly."""
+
+    hard_iron: np.ndarray
+    soft_iron: np.ndarray
+    k2: np.ndarray
+    k3: np.ndarray
+    scale: float
+    spread_after: float | None = None
+    note: str = ""
+
+    def apply(self, raw: np.ndarray) -> np.ndarray:
+        """Calibrated samples (N, 3)."""
+        from fusecli.calibration.ellipsoid import apply_nonlinearity
+
+        d = apply_nonlinearity(raw - self.hard_iron, self.k2, self.k3, self.scale)
+        return d @ self.soft_iron.T
+
+
+@dataclass
 class MagCalibration:
-    """soft_iron @ (raw − hard_iron)."""
+    """soft_iron @ (raw − hard_iron) (x-io form); fuse applies ``nonlinear`` when present."""
 
     hard_iron: np.ndarray
     soft_iron: np.ndarray
     field_magnitude: float
     hard_iron_std: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    nonlinear: MagNonlinear | None = None
 
     def apply(self, raw: np.ndarray) -> np.ndarray:
         """Calibrated samples (N, 3)."""
+        if self.nonlinear is not None:
+            return self.nonlinear.apply(raw)
         return (raw - self.hard_iron) @ self.soft_iron.T
 
 
@@ -154,6 +182,12 @@ def to_dict(c: Calibration) -> dict[str, Any]:
             **({"hard_iron_std": c.mag.hard_iron_std} if c.mag.hard_iron_std is not None else {}),
             **c.mag.extra,
         }
+        nl = c.mag.nonlinear
+        if nl is not None:
+            d["mag"]["nonlinear"] = {
+                "hard_iron": nl.hard_iron, "soft_iron": nl.soft_iron, "k2": nl.k2, "k3": nl.k3,
+                "scale": nl.scale, "spread_after": nl.spread_after, "note": nl.note,
+            }
     if c.wheels is not None:
         d["wheels"] = {
             "nominal_radius": c.wheels.nominal_radius,
@@ -169,7 +203,8 @@ def to_dict(c: Calibration) -> dict[str, Any]:
 
 def dump_calibration(c: Calibration) -> str:
     """The calibration document as YAML text."""
-    return yaml.safe_dump(to_dict(c), sort_keys=False, default_flow_style=None, width=100)
+    return yaml.safe_dump(to_dict(c), sort_keys=False, default_flow_style=None, width=100,
+                          allow_unicode=True)
 
 
 def _vec(d: dict, key: str, where: str, shape: tuple[int, ...], default: Any = None) -> Any:
@@ -240,6 +275,20 @@ def from_dict(doc: Any, src: str = "<calibration>") -> Calibration:
             soft_iron=_vec(s, "soft_iron", f"{w}.soft_iron", (3, 3), np.eye(3)),
             field_magnitude=float(_vec(s, "field_magnitude", f"{w}.field_magnitude", (), 0.0)),
         )
+        nl = s.get("nonlinear")
+        if nl is not None:
+            if not isinstance(nl, dict):
+                raise ConfigError("'nonlinear' must be a mapping", where=f"{w}.nonlinear")
+            wn = f"{w}.nonlinear"
+            c.mag.nonlinear = MagNonlinear(
+                hard_iron=_vec(nl, "hard_iron", f"{wn}.hard_iron", (3,)),
+                soft_iron=_vec(nl, "soft_iron", f"{wn}.soft_iron", (3, 3)),
+                k2=_vec(nl, "k2", f"{wn}.k2", (3,)),
+                k3=_vec(nl, "k3", f"{wn}.k3", (3,)),
+                scale=float(_vec(nl, "scale", f"{wn}.scale", ())),
+                spread_after=nl.get("spread_after"),
+                note=str(nl.get("note", "")),
+            )
     s = _section(doc, "wheels", src)
     if s is not None:
         w = f"{src}: wheels"

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from fusecli.cli.options import FORMAT, INPUT
 from fusecli.errors import ConfigError
 
 
@@ -42,8 +43,8 @@ def _load_config(path: str | None) -> dict:
     type=click.Path(dir_okay=False),
     help="YAML with a `calibrate:` section (noise, standstill, vehicle, …).",
 )
-@click.option("--mapping", "-m", help="Input mapping YAML for CSV logs (configs/inputs/…).")
-@click.option("--format", "fmt", default=None, help="Force the reader: csv, sfapp, mcap, …")
+@INPUT
+@FORMAT
 @click.option(
     "-o", "--output", default="-", show_default=True, help="Output YAML path, or - for stdout."
 )

@@ -85,7 +85,7 @@ def test_cli_audi_writes_file_atomically(tmp_path) -> None:
     out = tmp_path / "calib.yaml"
     r = CliRunner().invoke(
         command,
-        [str(log), "-m", "configs/inputs/audi_odometry.yaml", "--config", str(cfg), "-o", str(out)],
+        [str(log), "-i", "configs/inputs/audi_odometry.yaml", "--config", str(cfg), "-o", str(out)],
     )
     assert r.exit_code == 0, r.output
     c = load_calibration(out)
@@ -95,7 +95,7 @@ def test_cli_audi_writes_file_atomically(tmp_path) -> None:
 
 def test_cli_mag_sphere_and_stdin(tmp_path) -> None:
     folder = data_path("mag_sphere", "full_sphere")
-    r = CliRunner().invoke(command, [str(folder), "-m", "configs/inputs/mag_sphere.yaml"])
+    r = CliRunner().invoke(command, [str(folder), "-i", "configs/inputs/mag_sphere.yaml"])
     assert r.exit_code == 0, r.output
     doc = yaml.safe_load(r.stdout)
     assert doc["mag"]["quality"]["spread_after"] < 0.0047

@@ -12,6 +12,7 @@ from fusecli.calibration.ellipsoid import (
     fit_ellipsoid,
     li_griffiths,
     norm_spread,
+    with_nonlinearity,
 )
 from fusecli.calibration.standstill import detect_standstill
 from fusecli.io import read_log
@@ -124,6 +125,32 @@ def test_full_sphere_magnetometer() -> None:
     # without the ≤ 3 % samples the robust fit flags (disturbances), the spread is ≤ 0.45 %
     assert fit.n_outliers < 0.03 * len(m)
     assert fit.spread_inliers <= 0.0045
+
+
+def test_full_sphere_nonlinear_extension_reaches_target() -> None:
+    # beyond the ellipsoid: a per-axis quadratic+cubic term, kept only when it lowers the
+    # held-out spread in block cross-validation; it brings all samples below 0.45 %
+    m = _mag_sphere("full_sphere")["mag"].values
+    lin = fit_ellipsoid(m)
+    nl = with_nonlinearity(lin, m)
+    assert nl is not lin and nl.nonlinear_k3 is not None
+    assert nl.spread_after <= 0.0045
+    assert nl.spread_after < 0.9 * lin.spread_after
+    # fitted on alternate ~5 s blocks, the extension also does better on the other blocks
+    blocks = (np.arange(len(m)) // 400) % 2 == 0
+    lin_b = fit_ellipsoid(m[blocks])
+    nl_b = with_nonlinearity(lin_b, m[blocks], min_gain=0.0)
+    assert norm_spread(nl_b.apply(m[~blocks])) < norm_spread(lin_b.apply(m[~blocks]))
+
+
+def test_nonlinear_extension_not_taken_for_a_linear_sensor() -> None:
+    rng = np.random.default_rng(7)
+    d = rng.normal(size=(4000, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    W_inv = np.array([[1.1, 0.05, 0.0], [0.05, 0.95, 0.02], [0.0, 0.02, 1.02]])
+    y = 50 * d @ W_inv.T + [5.0, -3.0, 10.0] + rng.normal(scale=0.2, size=(4000, 3))
+    lin = fit_ellipsoid(y)
+    assert with_nonlinearity(lin, y) is lin
 
 
 def test_full_sphere_generalises_to_held_out_half() -> None:
