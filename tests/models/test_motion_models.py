@@ -209,3 +209,38 @@ def test_process_noise(name: str, params: dict) -> None:
     from scipy.integrate import simpson
 
     np.testing.assert_allclose(m.Q(T, x, u), simpson(vals, x=taus, axis=0), atol=1e-11)
+
+
+def test_kernels_are_cached_module_level_globals() -> None:
+    """Every kernel is a module-level njit(cache=True) function, callable from compiled code."""
+    import importlib
+
+    from numba import njit
+
+    from fusecli.models.registry import sensor_models
+
+    kernels = [k for n in motion_models() for k in create_model(n).kernels]
+    kernels += [k for n in sensor_models() for k in create_model(n).kernels]
+    for k in kernels:
+        mod = importlib.import_module(k.py_func.__module__)
+        assert getattr(mod, k.py_func.__name__) is k
+        assert type(k._cache).__name__ == "FunctionCache", k.py_func.__name__
+
+    from fusecli.models.motion.coordinated_turn import ct_polar_f, ct_polar_jac
+
+    @njit
+    def loop(x: np.ndarray, n: int) -> np.ndarray:
+        u = np.zeros(0)
+        w = np.zeros(2)
+        p = np.zeros(1)
+        for _ in range(n):
+            F, _G = ct_polar_jac(x, u, 0.01, p)
+            x = ct_polar_f(x, u, w, 0.01, p) + 0.0 * F[0]
+        return x
+
+    m = create_model("ct_polar")
+    x0 = m.default_state()
+    x = x0.copy()
+    for _ in range(5):
+        x = m.f(x, None, None, 0.01)
+    np.testing.assert_allclose(loop(x0, 5), x, atol=1e-12)
