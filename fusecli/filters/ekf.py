@@ -1,0 +1,130 @@
+"""Extended Kalman filter steps (compiled, allocation-light) on the error state of ``manifold``.
+
+Time update over T (u held, w = 0), with ``F = ∂f/∂x`` by the route the model's params choose
+— ``linearized_discretization`` (``kernels.jac``) or ``discretized_linearization``
+(``F = e^{A T}`` from ``zoh_nb(A, B_w, T)``), lecture 5:
+
+    x⁻ = f(x, u, 0, T),   P⁻ = F_e P F_eᵀ + Q_e,   F_e = E⁺(x⁻) F E(x),  Q_e = E⁺ Q̄ E⁺ᵀ
+
+with Q̄ the model's discrete process noise (``process.discrete_q``). Measurement update
+(H_e = H E(x⁻), ν = y − h(x⁻)):
+
+    S = H_e P Hₑᵀ + R,   K = P Hₑᵀ S⁻¹,   NIS = νᵀ S⁻¹ ν
+    x⁺ = x⁻ ⊕ K ν,      P⁺ = (I − K H_e) P (I − K H_e)ᵀ + K R Kᵀ     (Joseph form)
+
+The update is skipped (gated) when NIS exceeds the χ² threshold ``thr`` (> 0). The Joseph
+product is evaluated as ``M = P − K Uᵀ`` (U = P Hₑᵀ), ``P⁺ = M − (M Hₑᵀ) Kᵀ + K R Kᵀ``:
+O(n²m), never O(n³).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fusecli.filters.linalg import chol, chol_quad, chol_solve, symmetrize
+from fusecli.filters.manifold import boxplus
+
+Array = np.ndarray
+
+
+@njit(cache=True)
+def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, thr: float,
+               qs: int, W: Array, xtmp: Array) -> tuple[int, float]:
+    """Joseph-form EKF update in place; returns (status, NIS).
+
+    status 0: applied; 1: rejected by the gate; −1: innovation covariance not PD.
+    W is a work array of shape (≥ 6 + 2·ne, ne) (see ``update_work``).
+    """
+    m = yhat.shape[0]
+    ne = P.shape[0]
+    U = W[0:ne, 0:m]            # P Heᵀ
+    Kt = W[ne:2 * ne, 0:m]      # K
+    S = W[2 * ne:2 * ne + m, 0:m]
+    L = W[2 * ne + m:2 * ne + 2 * m, 0:m]
+    nu = W[2 * ne + 2 * m, 0:m]
+    tmp = W[2 * ne + 2 * m + 1, 0:m]
+    d = W[2 * ne + 2 * m + 2, 0:ne]
+    # U = P Heᵀ (skip zeros of He)
+    for i in range(ne):
+        for a in range(m):
+            U[i, a] = 0.0
+    for a in range(m):
+        for k in range(ne):
+            h = He[a, k]
+            if h != 0.0:
+                for i in range(ne):
+                    U[i, a] += P[i, k] * h
+    for a in range(m):
+        for b in range(m):
+            s = R[a, b]
+            for k in range(ne):
+                h = He[a, k]
+                if h != 0.0:
+                    s += h * U[k, b]
+            S[a, b] = s
+    for a in range(m):
+        for b in range(a + 1, m):
+            v = 0.5 * (S[a, b] + S[b, a])
+            S[a, b] = v
+            S[b, a] = v
+        nu[a] = y[a] - yhat[a]
+    if not chol(S, L):
+        return -1, np.nan
+    nis = chol_quad(L, nu, tmp)
+    if thr > 0.0 and nis > thr:
+        return 1, nis
+    # Kᵀ = S⁻¹ Uᵀ, stored transposed in Kt (ne × m): solve row by row
+    KT = np.empty((m, ne))
+    for a in range(m):
+        for i in range(ne):
+            KT[a, i] = U[i, a]
+    chol_solve(L, KT, KT)
+    for i in range(ne):
+        for a in range(m):
+            Kt[i, a] = KT[a, i]
+    for i in range(ne):
+        s = 0.0
+        for a in range(m):
+            s += Kt[i, a] * nu[a]
+        d[i] = s
+    boxplus(x, d, qs, xtmp)
+    for i in range(x.shape[0]):
+        x[i] = xtmp[i]
+    # Joseph: M = P − K Uᵀ ; P⁺ = M − (M Heᵀ) Kᵀ + K R Kᵀ
+    for i in range(ne):
+        for j in range(ne):
+            s = P[i, j]
+            for a in range(m):
+                s -= Kt[i, a] * U[j, a]
+            P[i, j] = s
+    MH = U  # reuse: MH = M Heᵀ
+    for i in range(ne):
+        for a in range(m):
+            MH[i, a] = 0.0
+    for a in range(m):
+        for k in range(ne):
+            h = He[a, k]
+            if h != 0.0:
+                for i in range(ne):
+                    MH[i, a] += P[i, k] * h
+    # KR = K R into S rows? use KT (m × ne) as (K R)ᵀ
+    for a in range(m):
+        for i in range(ne):
+            s = 0.0
+            for b in range(m):
+                s += R[a, b] * Kt[i, b]
+            KT[a, i] = s
+    for i in range(ne):
+        for j in range(ne):
+            s = P[i, j]
+            for a in range(m):
+                s += Kt[j, a] * (KT[a, i] - MH[i, a])
+            P[i, j] = s
+    symmetrize(P)
+    return 0, nis
+
+
+def update_work(ne: int, mmax: int) -> Array:
+    """Work array for ``ekf_update`` (and the UKF update)."""
+    return np.zeros((2 * ne + 2 * mmax + 3, max(ne, mmax, 1)))

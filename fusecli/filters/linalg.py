@@ -1,0 +1,171 @@
+"""Small dense linear algebra for the compiled filter loops (allocation-free, n ≤ ~30).
+
+Every function writes into caller-provided work arrays and skips structural zeros at run
+time (a row's non-zeros are found by a scan, O(n²), which is cheap next to the O(n³) product
+it avoids), so the block-sparse Jacobians of the motion models cost what their non-zeros cost:
+
+* ``sandwich(F, P, Q, out, W)``: ``out = F P Fᵀ + Q`` (symmetric; upper half computed);
+* ``chol(A, L)``: ``A = L Lᵀ`` (lower), False if A is not positive definite;
+* ``chol_solve(L, B, X)``: ``X = A⁻¹ B`` by forward and back substitution;
+* ``symmetrize(P)``: ``P ← (P + Pᵀ)/2``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+Array = np.ndarray
+
+
+@njit(cache=True)
+def symmetrize(P: Array) -> None:
+    """``P ← (P + Pᵀ)/2`` in place."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            v = 0.5 * (P[i, j] + P[j, i])
+            P[i, j] = v
+            P[j, i] = v
+
+
+@njit(cache=True)
+def row_nonzeros(F: Array, nz: Array, cnt: Array) -> None:
+    """Column indices of the non-zeros of each row of F: ``nz[i, :cnt[i]]``."""
+    r, c = F.shape
+    for i in range(r):
+        k = 0
+        for j in range(c):
+            if F[i, j] != 0.0:
+                nz[i, k] = j
+                k += 1
+        cnt[i] = k
+
+
+@njit(cache=True)
+def sandwich(F: Array, P: Array, Q: Array, out: Array, W: Array, nz: Array, cnt: Array) -> None:
+    """``out = F P Fᵀ + Q`` for square F, P (n×n); W (n×n) and nz/cnt are work arrays."""
+    n = P.shape[0]
+    row_nonzeros(F, nz, cnt)
+    # W = F P
+    for i in range(n):
+        for j in range(n):
+            W[i, j] = 0.0
+        for t in range(cnt[i]):
+            k = nz[i, t]
+            fik = F[i, k]
+            for j in range(n):
+                W[i, j] += fik * P[k, j]
+    # out = W Fᵀ + Q (upper half, mirrored)
+    for i in range(n):
+        for j in range(i, n):
+            s = Q[i, j]
+            for t in range(cnt[j]):
+                k = nz[j, t]
+                s += W[i, k] * F[j, k]
+            out[i, j] = s
+            out[j, i] = s
+
+
+@njit(cache=True)
+def chol(A: Array, L: Array) -> bool:
+    """Lower Cholesky factor ``A = L Lᵀ`` into L; False when A is not positive definite."""
+    n = A.shape[0]
+    for j in range(n):
+        s = A[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 0.0:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = A[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def chol_solve(L: Array, B: Array, X: Array) -> None:
+    """Solve ``L Lᵀ X = B`` for X (B, X of shape (m, k); X may alias B)."""
+    m, k = B.shape
+    for c in range(k):
+        for i in range(m):
+            s = B[i, c]
+            for j in range(i):
+                s -= L[i, j] * X[j, c]
+            X[i, c] = s / L[i, i]
+        for i in range(m - 1, -1, -1):
+            s = X[i, c]
+            for j in range(i + 1, m):
+                s -= L[j, i] * X[j, c]
+            X[i, c] = s / L[i, i]
+
+
+@njit(cache=True)
+def chol_quad(L: Array, v: Array, tmp: Array) -> float:
+    """``vᵀ A⁻¹ v`` with ``A = L Lᵀ`` (tmp: work vector of len(v))."""
+    m = v.shape[0]
+    s2 = 0.0
+    for i in range(m):
+        s = v[i]
+        for j in range(i):
+            s -= L[i, j] * tmp[j]
+        tmp[i] = s / L[i, i]
+        s2 += tmp[i] * tmp[i]
+    return s2
+
+
+@njit(cache=True)
+def all_finite(x: Array) -> bool:
+    """True when every element of a 1-D array is finite."""
+    for i in range(x.shape[0]):  # noqa: SIM110 - a plain loop compiles best
+        if not math.isfinite(x[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def diag_ok(P: Array) -> bool:
+    """True when the diagonal of P is finite and non-negative."""
+    for i in range(P.shape[0]):
+        v = P[i, i]
+        if not (math.isfinite(v) and v >= 0.0):
+            return False
+    return True
+
+
+@njit(cache=True)
+def eye_into(P: Array) -> None:
+    """``P ← I``."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.0
+        P[i, i] = 1.0
+
+
+@njit(cache=True)
+def matmul_into(A: Array, B: Array, out: Array) -> None:
+    """``out = A B`` (out must not alias A or B); zero entries of A are skipped."""
+    r, k = A.shape
+    c = B.shape[1]
+    for i in range(r):
+        for j in range(c):
+            out[i, j] = 0.0
+        for t in range(k):
+            a = A[i, t]
+            if a != 0.0:
+                for j in range(c):
+                    out[i, j] += a * B[t, j]
+
+
+def zeros_work(n: int) -> tuple[Array, Array, Array]:
+    """Work arrays for ``sandwich`` of an n×n product (W, nz, cnt)."""
+    return np.zeros((n, n)), np.zeros((n, n), dtype=np.int64), np.zeros(n, dtype=np.int64)

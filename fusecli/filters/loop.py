@@ -1,0 +1,73 @@
+"""Shared pieces of the compiled event loops: flag bits, error codes, work arrays, output rows.
+
+Per event the loop does: time update to the event's stamp (per-sample ``dt``; a step longer
+than ``max_dt`` is flagged ``GAP`` and split into ``ceil(dt/sub_dt)`` sub-steps, so the
+covariance grows smoothly), then the event's action — an input sample sets ``u`` (zero-order
+hold until the next input sample), a measurement runs the filter's update (gated by NIS), an
+output-only event just records. ``record`` writes x, P (full or diagonal) and NEES
+``ε = (x_true ⊖ x)ᵀ P⁻¹ (x_true ⊖ x)`` when a truth row is given (NaN row = none).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from fusecli.filters.linalg import chol, chol_quad
+from fusecli.filters.manifold import boxminus
+
+Array = np.ndarray
+
+UPDATED = 1
+REJECTED = 2
+GAP = 4
+INPUT = 8
+OUTPUT_ONLY = 16
+RESAMPLED = 32
+
+ERR_PREDICT = 1
+ERR_UPDATE = 2
+ERR_NONFINITE = 3
+ERR_MESSAGES = {
+    ERR_PREDICT: "time update gave a non-finite state or covariance",
+    ERR_UPDATE: "innovation covariance (or state covariance) is not positive definite",
+    ERR_NONFINITE: "measurement update gave a non-finite state or covariance",
+}
+
+
+@njit(cache=True)
+def work(n: int, ne: int, nw: int, mmax: int) -> tuple:
+    """All work arrays of the EKF/UKF/PF steps, allocated once per run."""
+    ns = 2 * ne + 1
+    mm = max(mmax, 1)
+    return (
+        np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),             # 0 Qf, 1 W1, 2 W2
+        np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)),         # 3 Fne, 4 Ene, 5 Qe
+        np.zeros((ne, ne)), np.zeros((ne, ne), dtype=np.int64),           # 6 Pn, 7 nz
+        np.zeros(ne, dtype=np.int64), np.zeros(1),                        # 8 cnt, 9 nis
+        np.zeros((2 * ne + 2 * mm + 3, max(ne, mm))), np.zeros(n),        # 10 upd, 11 xtmp
+        np.zeros((mm, ne)), np.zeros((ns, n)), np.zeros((ns, n)),         # 12 He, 13 chi, 14 chin
+        np.zeros((ns, ne)), np.zeros(ns), np.zeros(ns),                   # 15 Dn, 16 wm, 17 wc
+        np.zeros((ne, ne)), np.zeros(n), np.zeros(1),                     # 18 L, 19 xm, 20 gamma
+        np.zeros((ns, ne)), np.zeros((ns, mm)), np.zeros((ne, ne)),       # 21 D0, 22 Y, 23 W
+        np.zeros(ne),                                                     # 24 err
+    )
+
+
+@njit(cache=True)
+def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array,
+           truth: Array, out_nees: Array, qs: int, wk: tuple) -> None:
+    """Write output row o: state, covariance (full or diagonal), NEES if truth is present."""
+    ne = P.shape[0]
+    out_x[o, :] = x
+    if full_cov:
+        out_P[o, :, :] = P
+    else:
+        for i in range(ne):
+            out_P[o, i, 0] = P[i, i]
+    if truth.shape[0] > 0 and np.isfinite(truth[o, 0]):
+        err = wk[24]
+        boxminus(truth[o], x, qs, err)
+        L = wk[18]
+        if chol(P, L):
+            out_nees[o] = chol_quad(L, err, wk[11][:ne])
