@@ -17,6 +17,13 @@ import numpy as np
 
 from fusecli.filters.attitude import AttitudeParams, run_attitude
 from fusecli.simulate.imu import quat_error_angles, simulate_imu
+from fusecli.simulate.imu_realistic import (
+    TRIAL_KINDS,
+    heading_offset,
+    hold_at,
+    remove_heading,
+    simulate_trial,
+)
 
 XIO = Path(__file__).resolve().parents[2] / "shared" / "data" / "xio_fusion" / "sensor_data.csv"
 
@@ -92,6 +99,86 @@ def simulations(seeds: int, seconds: float) -> None:
         print(f"{name:22s} {t:7.2f} {h:8.2f} {i:7.2f}{note}")
 
 
+SUITE_EST = ("fuse EKF 9D", "fuse RTS 9D", "VQF 9D", "VQF offline 9D", "fuse EKF 6D",
+             "fuse RTS 6D", "VQF 6D", "VQF offline 6D")
+
+
+def suite_trial(kind: str, seed: int, seconds: float, rate: float = 285.0,
+                params9: AttitudeParams | None = None,
+                params6: AttitudeParams | None = None) -> dict[str, list[float]]:
+    """Errors of all suite estimators on one realistic trial.
+
+    Returns per estimator [total, heading, incl, total*, heading*] RMS [deg] over the moving
+    part, * after removing the mean heading offset of the trial. The magnetometer is handed to
+    every estimator held at the gyro stamps (values repeat, as loggers at one rate write it).
+    """
+    import vqf
+
+    sim = simulate_trial(kind, seed, seconds, rate)
+    t = sim.t_ns
+    g, a = np.ascontiguousarray(sim.gyr), np.ascontiguousarray(sim.acc)
+    m = hold_at(sim.t_mag_ns, sim.mag, t)
+    p9 = params9 if params9 is not None else AttitudeParams()
+    p6 = params6 if params6 is not None else AttitudeParams(use_mag=False)
+    r9 = run_attitude(t, g, t, a, t, m, params=p9, smoother=True)
+    r6 = run_attitude(t, g, t, a, params=p6, smoother=True)
+    on = vqf.VQF(1.0 / rate).updateBatch(g, a, m)
+    off = vqf.offlineVQF(g, a, m, 1.0 / rate)
+    est = {"fuse EKF 9D": r9.q, "fuse RTS 9D": r9.q_smooth, "VQF 9D": on["quat9D"],
+           "VQF offline 9D": off["quat9D"], "fuse EKF 6D": r6.q, "fuse RTS 6D": r6.q_smooth,
+           "VQF 6D": on["quat6D"], "VQF offline 6D": off["quat6D"]}
+    mv = sim.moving
+    out: dict[str, list[float]] = {}
+    for name, q in est.items():
+        tot, hd, inc = quat_error_angles(q[mv], sim.q[mv])
+        qh = remove_heading(q, heading_offset(q, sim.q, mv))
+        tot2, hd2, _ = quat_error_angles(qh[mv], sim.q[mv])
+        out[name] = [rms_deg(tot), rms_deg(hd), rms_deg(inc), rms_deg(tot2), rms_deg(hd2)]
+    out["_rej"] = [float(r9.acc_rejected.mean()), float(r9.mag_rejected.mean())]
+    return out
+
+
+def suite(seeds: int, seconds: float, kinds: tuple[str, ...] = TRIAL_KINDS,
+          verbose: bool = True) -> dict[str, dict[str, np.ndarray]]:
+    """Print the realistic-suite table: per trial kind and overall (mean over trials)."""
+    try:
+        import vqf  # noqa: F401
+    except ImportError:
+        print("vqf not installed: realistic suite skipped")
+        return {}
+    res: dict[str, dict[str, list[list[float]]]] = {}
+    for kind in kinds:
+        for seed in range(seeds):
+            r = suite_trial(kind, seed, seconds)
+            for name, v in r.items():
+                res.setdefault(kind, {}).setdefault(name, []).append(v)
+    table = {k: {n: np.mean(v, axis=0) for n, v in d.items()} for k, d in res.items()}
+    allv = {n: np.mean([np.mean(res[k][n], axis=0) for k in res], axis=0) for n in SUITE_EST}
+    if verbose:
+        print(f"\nrealistic suite: {len(kinds)} trial kinds × {seeds} seeds × {seconds:.0f} s at "
+              "285 Hz (RMS over the moving part [deg]; * = after removing the trial's mean "
+              "heading offset; 6D rows: inclination only)")
+        hdr = f"{'trial':17s}" + "".join(f" {n[:14]:>14s}" for n in SUITE_EST)
+        for col, label in ((0, "total 9D"), (3, "total* 9D"), (2, "inclination")):
+            print(f"\n[{label}]\n{hdr}")
+            for kind in [*table, "ALL"]:
+                row = table[kind] if kind != "ALL" else allv
+                cells = []
+                for n in SUITE_EST:
+                    c = 2 if "6D" in n else col
+                    cells.append(f" {row[n][c]:14.2f}")
+                print(f"{kind:17s}" + "".join(cells))
+        print("\n[heading 9D, heading* 9D]")
+        for kind in [*table, "ALL"]:
+            row = table[kind] if kind != "ALL" else allv
+            print(f"{kind:17s}" + "".join(f" {row[n][1]:6.2f}/{row[n][4]:<7.2f}"
+                                          for n in SUITE_EST[:4]))
+        print("\nfuse 9D rejected fractions (acc, mag) per kind: " + ", ".join(
+            f"{k} {table[k]['_rej'][0]:.0%}/{table[k]['_rej'][1]:.0%}" for k in table))
+    table["ALL"] = allv
+    return table
+
+
 def xio() -> None:
     """Run fuse and VQF on the x-io log and print how far apart they are."""
     if not XIO.is_file():
@@ -132,9 +219,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=120.0)
+    ap.add_argument("--suite-seeds", type=int, default=3)
+    ap.add_argument("--suite-seconds", type=float, default=90.0)
+    ap.add_argument("--only-suite", action="store_true")
     args = ap.parse_args()
-    simulations(args.seeds, args.seconds)
-    xio()
+    if not args.only_suite:
+        simulations(args.seeds, args.seconds)
+    suite(args.suite_seeds, args.suite_seconds)
+    if not args.only_suite:
+        xio()
 
 
 if __name__ == "__main__":

@@ -125,6 +125,14 @@ class AttitudeParams:
     init_tilt_std: float = 0.05  # [rad]
     init_heading_std: float = 0.2  # [rad] with magnetometer; π without
     init_bias_std: float = 0.02  # [rad/s]
+    gyro_scale_noise: float = 0.0  # rate-dependent gyro noise [√s]: σ_g² += (c |ω|)² (scale)
+    mag_gyro_gain: float = 0.0  # [s] mag noise std += c |ω| |m| (latency, held samples)
+    mag_skip_repeats: bool = True  # skip magnetometer samples identical to the previous one
+    rest_gyro_noise: float = 0.0  # zero-rate update std per gyro sample at rest [rad/s] (0: off)
+    rest_th_gyr: float = 0.035  # rest: |ω − ω_lp|, |ω_lp − b| below [rad/s] (2 °/s)
+    rest_th_acc: float = 0.5  # rest: |a − a_lp| below [m/s²]
+    rest_min_s: float = 1.5  # rest confirmed after [s]
+    rest_filter_tau: float = 0.5  # time constant of the rest low-pass filters [s]
 
     def __post_init__(self) -> None:
         """Validate ranges."""
@@ -183,6 +191,14 @@ def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     co[ak.CO_MAG_HMIN] = p.mag_min_horizontal
     co[ak.CO_MAG_TILT_LOCK] = 1.0 if p.mag_tilt_lock else 0.0
     co[ak.CO_MAG_HEAD_VAR] = p.mag_heading_noise**2
+    co[ak.CO_GYR_SCALE_VAR] = p.gyro_scale_noise**2
+    co[ak.CO_MAG_GYR_GAIN] = p.mag_gyro_gain
+    co[ak.CO_MAG_SKIP_REPEAT] = 1.0 if p.mag_skip_repeats else 0.0
+    co[ak.CO_REST_VAR] = p.rest_gyro_noise**2
+    co[ak.CO_REST_TH_GYR] = p.rest_th_gyr
+    co[ak.CO_REST_TH_ACC] = p.rest_th_acc
+    co[ak.CO_REST_MIN_T] = p.rest_min_s * 1e9
+    co[ak.CO_REST_ALPHA_TAU] = p.rest_filter_tau
     return co
 
 
@@ -336,6 +352,8 @@ class AttitudeFilter:
         ist[ak.IST_T] = int(t_ns)
         ist[ak.IST_ACC_REJ_START] = -1
         ist[ak.IST_MAG_REJ_START] = -1
+        ist[ak.IST_REST_START] = -1
+        ist[ak.IST_T_GYR] = -1
         if use_mag:
             Rm = _rot(q)
             mw = Rm @ np.asarray(mag, dtype=float)

@@ -29,7 +29,12 @@ ST_B = 4
 ST_P = 7
 ST_MH = 43
 ST_MV = 44
-ST_LEN = 48
+ST_MLAST = 45  # 3: last magnetometer sample (exact repeats are skipped)
+ST_GLP = 48  # 3: low-passed gyro (rest detection)
+ST_ALP = 51  # 3: low-passed accelerometer (rest detection)
+ST_ALAST = 54  # 3: last accelerometer sample
+ST_WLAST = 57  # 3: last gyro sample (raw)
+ST_LEN = 60
 
 IST_T = 0
 IST_ACC_REJ_START = 1
@@ -37,7 +42,13 @@ IST_MAG_REJ_START = 2
 IST_MAG_REF = 3
 IST_N_ACC_REJ = 4
 IST_N_MAG_REJ = 5
-IST_LEN = 8
+IST_REST_START = 6  # [ns] start of the current rest candidate (-1: moving)
+IST_MLAST_VALID = 7  # 1: ST_MLAST holds a sample
+IST_REST_INIT = 8  # 1: the rest low-pass filters are initialised
+IST_N_REST = 9  # number of zero-rate pseudo-measurements applied
+IST_T_GYR = 10  # [ns] stamp of the last gyro sample (-1: none yet)
+IST_ALAST_VALID = 11  # 1: ST_ALAST holds a sample
+IST_LEN = 12
 
 # ---- coefficient layout --------------------------------------------------------------------
 CO_GYR_VAR = 0  # gyro noise PSD sigma_g^2 [rad^2/s]
@@ -55,7 +66,15 @@ CO_USE_MAG = 11
 CO_MAG_HMIN = 12  # [uT] floor of the horizontal field used for the heading noise
 CO_MAG_TILT_LOCK = 13  # 1: magnetometer gain on tilt forced to zero
 CO_MAG_HEAD_VAR = 14  # [rad^2] extra heading noise (soft-iron residuals, declination wobble)
-CO_LEN = 16
+CO_GYR_SCALE_VAR = 15  # rate-dependent gyro PSD: sigma_g^2 += c * |w|^2  [s]
+CO_MAG_GYR_GAIN = 16  # [s] mag noise std += c * |w| * |m| (latency / held samples)
+CO_REST_TH_GYR = 17  # [rad/s] rest: |w - w_lp| and |w_lp - b| below this
+CO_REST_TH_ACC = 18  # [m/s^2] rest: |a - a_lp| below this
+CO_REST_MIN_T = 19  # [ns] rest confirmed after this long
+CO_REST_ALPHA_TAU = 20  # [s] time constant of the rest low-pass filters
+CO_REST_VAR = 21  # [(rad/s)^2] zero-rate pseudo-measurement variance per gyro sample (<=0: off)
+CO_MAG_SKIP_REPEAT = 22  # 1: skip magnetometer samples identical to the previous one
+CO_LEN = 24
 
 # ---- work array layout ---------------------------------------------------------------------
 W_R = 0  # 9: rotation matrix body->world
@@ -206,7 +225,10 @@ def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: floa
     t20 = g20 * c00 + g21 * c01 + g22 * c02
     t21 = g20 * c10 + g21 * c11 + g22 * c12
     t22 = g20 * c20 + g21 * c21 + g22 * c22
-    qg = co[CO_GYR_VAR] * dt
+    ux = w0 - st[ST_B]
+    uy = w1 - st[ST_B + 1]
+    uz = w2 - st[ST_B + 2]
+    qg = (co[CO_GYR_VAR] + co[CO_GYR_SCALE_VAR] * (ux * ux + uy * uy + uz * uz)) * dt
     qb = co[CO_BIAS_VAR] * dt
     # A' = A + T + T^T + GB G^T + Q_theta
     a00 = P[p + 0] + 2.0 * t00 + (gb00 * g00 + gb01 * g01 + gb02 * g02) + qg
@@ -314,6 +336,82 @@ def scalar_update(st: np.ndarray, W: np.ndarray, h0: float, h1: float, h2: float
 
 
 @njit(cache=True, fastmath=False, inline="always")
+def bias_update(st: np.ndarray, W: np.ndarray, i: int, r: float, var: float) -> None:
+    """Scalar measurement r = δb_i + v of bias axis i (zero-rate pseudo-measurement), Joseph.
+
+    Same accumulation rule as :func:`scalar_update`: the residual is reduced by the part of the
+    correction already accumulated in W[W_DX:+6].
+    """
+    p = ST_P
+    c = 3 + i
+    for k in range(6):
+        W[W_U + k] = st[p + 6 * k + c]
+    s = W[W_U + c] + var
+    inv_s = 1.0 / s
+    for k in range(6):
+        W[W_K + k] = W[W_U + k] * inv_s
+    for a in range(6):
+        ka = W[W_K + a]
+        ua = W[W_U + a]
+        ska = s * ka
+        for b in range(a, 6):
+            kb = W[W_K + b]
+            val = st[p + 6 * a + b] - ka * W[W_U + b] - ua * kb + ska * kb
+            st[p + 6 * a + b] = val
+            st[p + 6 * b + a] = val
+    re = r - W[W_DX + c]
+    for k in range(6):
+        W[W_DX + k] += W[W_K + k] * re
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def rest_step(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
+              dt: float, w0: float, w1: float, w2: float, ax: float, ay: float,
+              az: float) -> None:
+    """Rest detection (VQF-like) on one gyro sample and, at rest, a zero-rate update.
+
+    Low-pass filters (first order, time constant CO_REST_ALPHA_TAU) of gyro and acc; the sample
+    is a rest candidate when |w - w_lp| < th_g, |w_lp - b| < th_g and |a - a_lp| < th_a; after
+    CO_REST_MIN_T of candidates the gyro sample is used as a measurement of the bias:
+    w_m - b = δb + v, v ~ N(0, CO_REST_VAR) per axis.
+    """
+    if ist[IST_REST_INIT] == 0:
+        st[ST_GLP] = w0
+        st[ST_GLP + 1] = w1
+        st[ST_GLP + 2] = w2
+        st[ST_ALP] = ax
+        st[ST_ALP + 1] = ay
+        st[ST_ALP + 2] = az
+        ist[IST_REST_INIT] = 1
+        ist[IST_REST_START] = -1
+        return
+    al = dt / (co[CO_REST_ALPHA_TAU] + dt)
+    st[ST_GLP] += al * (w0 - st[ST_GLP])
+    st[ST_GLP + 1] += al * (w1 - st[ST_GLP + 1])
+    st[ST_GLP + 2] += al * (w2 - st[ST_GLP + 2])
+    st[ST_ALP] += al * (ax - st[ST_ALP])
+    st[ST_ALP + 1] += al * (ay - st[ST_ALP + 1])
+    st[ST_ALP + 2] += al * (az - st[ST_ALP + 2])
+    dg = ((w0 - st[ST_GLP]) ** 2 + (w1 - st[ST_GLP + 1]) ** 2 + (w2 - st[ST_GLP + 2]) ** 2)
+    lg = ((st[ST_GLP] - st[ST_B]) ** 2 + (st[ST_GLP + 1] - st[ST_B + 1]) ** 2
+          + (st[ST_GLP + 2] - st[ST_B + 2]) ** 2)
+    da = ((ax - st[ST_ALP]) ** 2 + (ay - st[ST_ALP + 1]) ** 2 + (az - st[ST_ALP + 2]) ** 2)
+    thg = co[CO_REST_TH_GYR] ** 2
+    if dg < thg and lg < thg and da < co[CO_REST_TH_ACC] ** 2:
+        if ist[IST_REST_START] < 0:
+            ist[IST_REST_START] = t
+        elif t - ist[IST_REST_START] >= co[CO_REST_MIN_T]:
+            var = co[CO_REST_VAR]
+            bias_update(st, W, 0, w0 - st[ST_B], var)
+            bias_update(st, W, 1, w1 - st[ST_B + 1], var)
+            bias_update(st, W, 2, w2 - st[ST_B + 2], var)
+            inject(st, W)
+            ist[IST_N_REST] += 1
+    else:
+        ist[IST_REST_START] = -1
+
+
+@njit(cache=True, fastmath=False, inline="always")
 def inject(st: np.ndarray, W: np.ndarray) -> None:
     """Inject the accumulated error state into the nominal state and clear it."""
     st[ST_B] += W[W_DX + 3]
@@ -374,8 +472,16 @@ def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
 
 @njit(cache=True, fastmath=False, inline="always")
 def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
-               mx: float, my: float, mz: float) -> tuple[float, bool]:
+               mx: float, my: float, mz: float, w2: float) -> tuple[float, bool]:
     """Magnetometer: 3-D chi2 gate against the field reference, then heading-only update."""
+    if co[CO_MAG_SKIP_REPEAT] > 0.5:
+        if (ist[IST_MLAST_VALID] == 1 and mx == st[ST_MLAST] and my == st[ST_MLAST + 1]
+                and mz == st[ST_MLAST + 2]):
+            return math.nan, True  # a held (repeated) sample carries no new information
+        st[ST_MLAST] = mx
+        st[ST_MLAST + 1] = my
+        st[ST_MLAST + 2] = mz
+        ist[IST_MLAST_VALID] = 1
     quat_to_rot(st, ST_Q, W)
     vx = W[0] * mx + W[1] * my + W[2] * mz
     vy = W[3] * mx + W[4] * my + W[5] * mz
@@ -389,7 +495,7 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
         st[ST_MV] = vz
         ist[IST_MAG_REF] = 1
         gate = 0.0
-    mvar = co[CO_MAG_VAR]
+    mvar = co[CO_MAG_VAR] + co[CO_MAG_GYR_GAIN] ** 2 * w2 * (h2 + vz * vz)
     nis = math.nan
     if gate > 0.0:
         mh = st[ST_MH]
@@ -505,9 +611,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
     im = 0
     ns = 0
     info[0] = STATUS_OK
-    wlx = 0.0
-    wly = 0.0
-    wlz = 0.0
+    do_rest = co[CO_REST_VAR] > 0.0
     while True:
         tg = t_gyr[ig] if ig < ng else big
         ta = t_acc[ia] if (ia < na and t_acc[ia] <= t_end) else big
@@ -544,11 +648,23 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
                 info[1] = ig
                 break
         if kind == 0:
-            wlx = gyr[ig, 0] - st[ST_B]
-            wly = gyr[ig, 1] - st[ST_B + 1]
-            wlz = gyr[ig, 2] - st[ST_B + 2]
+            st[ST_WLAST] = gyr[ig, 0]
+            st[ST_WLAST + 1] = gyr[ig, 1]
+            st[ST_WLAST + 2] = gyr[ig, 2]
+            if do_rest and ist[IST_ALAST_VALID] == 1 and ist[IST_T_GYR] >= 0:
+                rest_step(st, ist, W, co, t, (t - ist[IST_T_GYR]) * 1e-9, gyr[ig, 0],
+                          gyr[ig, 1], gyr[ig, 2], st[ST_ALAST], st[ST_ALAST + 1],
+                          st[ST_ALAST + 2])
+            ist[IST_T_GYR] = t
             ig += 1
         elif kind == 1:
+            st[ST_ALAST] = acc[ia, 0]
+            st[ST_ALAST + 1] = acc[ia, 1]
+            st[ST_ALAST + 2] = acc[ia, 2]
+            ist[IST_ALAST_VALID] = 1
+            wlx = st[ST_WLAST] - st[ST_B]
+            wly = st[ST_WLAST + 1] - st[ST_B + 1]
+            wlz = st[ST_WLAST + 2] - st[ST_B + 2]
             nis, ok = acc_update(st, ist, W, co, t, acc[ia, 0], acc[ia, 1], acc[ia, 2],
                                  wlx * wlx + wly * wly + wlz * wlz)
             nis_acc[ia] = nis
@@ -559,7 +675,11 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
                 info[1] = ia - 1
                 break
         else:
-            nis, ok = mag_update(st, ist, W, co, t, mag[im, 0], mag[im, 1], mag[im, 2])
+            wlx = st[ST_WLAST] - st[ST_B]
+            wly = st[ST_WLAST + 1] - st[ST_B + 1]
+            wlz = st[ST_WLAST + 2] - st[ST_B + 2]
+            nis, ok = mag_update(st, ist, W, co, t, mag[im, 0], mag[im, 1], mag[im, 2],
+                                 wlx * wlx + wly * wly + wlz * wlz)
             nis_mag[im] = nis
             mag_ok[im] = ok
             im += 1
