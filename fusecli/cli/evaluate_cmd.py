@@ -30,6 +30,30 @@ def load_trajectory(path: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarra
     else:
         raise InputError("no time column 't' or 't_ns'", where=str(p))
 
+    def group(*candidates: tuple[str, ...]) -> np.ndarray | None:
+        for names in candidates:
+            if all(n in cols for n in names):
+                rows = np.column_stack([cols[n] for n in names])
+                if rows.shape[1] == 2:  # planar: z = 0
+                    rows = np.column_stack([rows, np.zeros(len(rows))])
+                return rows
+        return None
+
+    q = group(("qw", "qx", "qy", "qz"), ("ori_w", "ori_x", "ori_y", "ori_z"))
+    pos = group(("x", "y", "z"), ("px", "py", "pz"), ("pos_x", "pos_y", "pos_z"),
+                ("px", "py"), ("x", "y"), ("pos_x", "pos_y"))
+    return t, q, pos
+    from fusecli.io.table import read_table
+
+    table = read_table(p, str(p), int_columns=("t_ns",))
+    cols = table.columns
+    if "t_ns" in cols:
+        t = cols["t_ns"].astype(np.int64)
+    elif "t" in cols:
+        t = np.round(cols["t"] * 1e9).astype(np.int64)
+    else:
+        raise InputError("no time column 't' or 't_ns'", where=str(p))
+
     def group(names: list[str]) -> np.ndarray | None:
         for prefix in ("", "ori_", "pos_"):
             full = [prefix + n for n in names]

@@ -31,10 +31,11 @@ def trajectory_table(result: RunResult) -> pa.Table:
     cols: dict[str, np.ndarray] = {"t_ns" if use_ns else "t": t if use_ns else t * 1e-9}
     for j, name in enumerate(result.state_names):
         cols[name] = result.x[:, j]
+    # standard deviations need no more than float32's 7 digits (shorter files, faster writing)
     for j, name in enumerate(result.state_names):
-        cols[f"std_{name}"] = result.std[:, j]
+        cols[f"std_{name}"] = result.std[:, j].astype(np.float32)
     for name, values in result.extra.items():
-        cols[name] = values
+        cols[name] = values.astype(np.float32) if name.startswith("std_") else values
     return pa.table(cols)
 
 
@@ -70,8 +71,13 @@ def tum_array(result: RunResult) -> np.ndarray:
 def write_tum(result: RunResult, path: str | Path) -> None:
     """Write a TUM trajectory file (atomically)."""
     data = tum_array(result)
-    with atomic_open(path, "w") as fh:
-        np.savetxt(fh, data, fmt="%.9f %.9g %.9g %.9g %.12g %.12g %.12g %.12g")
+    table = pa.table({name: data[:, j] for j, name in enumerate(
+        ("t", "tx", "ty", "tz", "qx", "qy", "qz", "qw"))})
+    opts = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none",
+                              batch_size=1 << 16)
+    with atomic_open(path, "wb") as fh:
+        fh.write(b"# t tx ty tz qx qy qz qw (body-to-world, written by fuse)\n")
+        pacsv.write_csv(table, fh, write_options=opts)
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
