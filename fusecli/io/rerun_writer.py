@@ -48,7 +48,7 @@ The blueprint (sent with the recording, made active) puts the 3-D view on the le
 time-series views on the right: *Estimate* (one plot per state group, with truth when a truth
 series has the group's name), *Biases ±σ*, *Innovations / NIS* (NIS, gate, rejected),
 *Signals* (raw and calibrated of one stream in one plot), *Stand-still* and *Run* (report and
-warnings). All time axes are linked.
+warnings). Every plot starts showing the whole run.
 """
 
 from __future__ import annotations
@@ -277,7 +277,7 @@ def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
         rec.log("world/path", rr.LineStrips3D([path], colors=[(230, 160, 40)],
                                               labels=["path"]), static=True)
     if r.quaternion is not None or pos is not None:
-        axis = max(0.3, 0.05 * extent) if pos is not None else 1.0
+        axis = max(0.3, 0.08 * extent) if pos is not None else 1.0
         rec.log("world/body", rr.TransformAxes3D(axis), static=True)
         xyzw = None if r.quaternion is None else np.asarray(r.quaternion)[:, [1, 2, 3, 0]]
         if xyzw is not None and pos is not None:
@@ -439,8 +439,15 @@ def _log_run(rec: rr.RecordingStream, r: RunResult) -> None:
 def _series_view(name: str, entities: Sequence[str], **kwargs: Any) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(
         name=name, origin="/", contents=[f"+ /{e}/**" for e in entities],
-        axis_x=rrb.TimeAxis(link="LinkToGlobal"),
+        axis_x=rrb.TimeAxis(view_range=_WHOLE_RUN),
         plot_legend=rrb.PlotLegend("RightTop", visible=True), **kwargs)
+
+
+#: The x-axis shows the whole run (the 0.41 viewer otherwise shows ±30 s around the cursor).
+#: Not linked to the global axis: a linked axis ignores a view's own range and starts as that
+#: cursor window (seen in the web viewer), which hides most of a run.
+_WHOLE_RUN = rr.TimeRange(start=rr.TimeRangeBoundary.infinite(),
+                          end=rr.TimeRangeBoundary.infinite())
 
 
 def _stack(name: str, views: list[Any]) -> rrb.Container:

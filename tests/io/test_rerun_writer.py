@@ -306,10 +306,17 @@ def test_blueprint_store_in_file(written: tuple[RunResult, Rec, Path]) -> None:
     assert blueprints[0].application_id == recording.application_id == "fuse_test"
     views: dict[str, tuple[str, str]] = {}
     containers: dict[str, str] = {}
+    series_ids: set[str] = set()
+    ranged_ids: set[str] = set()
     for ch in rec.reader.store(store=blueprints[0]).stream().to_chunks():
         rb = ch.to_record_batch()
         cols = set(rb.schema.names)
         row = {n: rb.column(n).to_pylist()[-1] for n in cols}
+        if row.get("ViewBlueprint:class_identifier") == ["TimeSeries"]:
+            series_ids.add(ch.entity_path)
+        if "TimeAxis:view_range" in cols:  # whole-run x range, not the linked cursor window
+            assert "TimeAxis:link" not in cols
+            ranged_ids.add(ch.entity_path.removesuffix("/TimeAxis"))
         if "ViewBlueprint:class_identifier" in cols:
             views[row["ViewBlueprint:display_name"][0]] = (
                 row["ViewBlueprint:class_identifier"][0], row["ViewBlueprint:space_origin"][0])
@@ -320,6 +327,7 @@ def test_blueprint_store_in_file(written: tuple[RunResult, Rec, Path]) -> None:
     assert views["gyr bias ±σ"][0] == "TimeSeries"
     assert {"Estimate", "Biases ±σ", "Innovations / NIS", "Signals", "Stand-still",
             "Run"} <= set(containers)
+    assert series_ids and series_ids == ranged_ids
 
 
 # ---------------------------------------------------------------------------------------------
