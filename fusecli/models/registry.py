@@ -15,9 +15,11 @@ Motion models (state order):
 * ``ct_cartesian`` — ``px py vx vy omega``;  ``ct_polar`` — ``px py v h omega``
 * ``ct_body``    — ``psi curv`` (input ``vx``)
 * ``odometry``   — ``px py psi`` (inputs ``vx yaw_rate``)
+* ``vehicle_ct`` — ``px py v h omega bgz kl kr`` (ct_polar + gyro z bias + rear radius scales)
 
 Sensor models: ``accelerometer``, ``gyroscope``, ``magnetometer``, ``gnss_position``,
-``wheel_virtual_speed``, ``wheel_virtual_yaw_rate``, ``curvature``, ``quaternion_norm``.
+``wheel_virtual_speed``, ``wheel_virtual_yaw_rate``, ``curvature``, ``quaternion_norm``,
+``rear_wheel_speeds``, ``yaw_rate_gyro``.
 """
 
 from __future__ import annotations
@@ -36,8 +38,10 @@ from fusecli.models.motion.kinematics import Kinematic, Yaw
 from fusecli.models.motion.odometry import Odometry
 from fusecli.models.motion.quaternion import Quaternion, QuaternionDoubleIntegrated
 from fusecli.models.motion.rigid_body import RigidBody
+from fusecli.models.motion.vehicle import VehicleCt
 from fusecli.models.sensors.gnss import GnssPosition
 from fusecli.models.sensors.inertial import Accelerometer, Gyroscope, Magnetometer, QuaternionNorm
+from fusecli.models.sensors.vehicle import RearWheelSpeeds, YawRateGyro
 from fusecli.models.sensors.wheels import Curvature, WheelVirtualSpeed, WheelVirtualYawRate
 
 
@@ -98,6 +102,8 @@ MODELS: dict[str, ModelSpec] = {
         *(_spec(c, "sensor") for c in (Accelerometer, Gyroscope, Magnetometer, GnssPosition,
                                        WheelVirtualSpeed, WheelVirtualYawRate, Curvature,
                                        QuaternionNorm)),
+        _spec(VehicleCt, "motion"),
+        *(_spec(c, "sensor") for c in (RearWheelSpeeds, YawRateGyro)),
     ]
 }
 
