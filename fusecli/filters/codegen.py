@@ -62,37 +62,46 @@ def _ref(fn: Callable[..., object]) -> tuple[str, str]:
 
 
 def source(kind: str, motion_kernels: Sequence[Callable[..., object]],
-           sensors: Sequence[tuple[Callable[..., object], Callable[..., object], int, int] | None],
-           nw: int, mmax: int) -> str:
+           sensors: Sequence[tuple[Callable[..., object], Callable[..., object], int, int, int]
+                             | None],
+           nw: int, mmax: int, route: int, qmeth: int) -> str:
     """Text of the generated module.
 
-    ``motion_kernels`` = (f, jac, A, Bw); ``sensors[s]`` = (h, H, len(idx), len(p)) for a
-    measurement binding s, or None for an input binding.
+    ``motion_kernels`` = (f, jac, A, Bw); ``sensors[s]`` = (h, H, len(idx), len(p), m) for a
+    measurement binding s (or the virtual norm sensor), None for an input binding; ``route``
+    1 = discretised linearisation; ``qmeth`` as ``process.METHODS``.
     """
+    T = _templates
     imports = []
     for alias, fn in zip(("_f", "_jac", "_A", "_Bw"), motion_kernels, strict=True):
         mod, name = _ref(fn)
         imports.append(f"from {mod} import {name} as {alias}")
-    hb, mb = [], []
+    if route == 1:
+        imports.append("from fusecli.models.sampling import zoh_nb as _zoh")
+    xs = "xm" if kind == "pf" else "x"
+    step = (T.STEP_DISC if route == 1 else T.STEP_LIN).format(x=xs)
+    noise = (T.NOISE_VL if qmeth == 2 else T.NOISE_OTHER).format(x=xs, qmeth=qmeth)
+    branches = []
     for s, sen in enumerate(sensors):
         if sen is None:
             continue
-        h, H, li, lp = sen
+        h, H = sen[0], sen[1]
         for alias, fn in ((f"_h{s}", h), (f"_H{s}", H)):
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}")
-        args = f"x, sidx[{s}, :{li}], sp[{s}, :{lp}]"
-        hb.append(f"    if s == {s}:\n        return _h{s}({args})")
-        mb.append(f"    if s == {s}:\n        return _h{s}({args}), _H{s}({args})")
-    hb.append("    return np.zeros(1)")
-    mb.append("    return np.zeros(1), np.zeros((1, x.shape[0]))")
-    text = _templates.HEADER.format(deps=_deps(), imports="\n".join(imports),
-                                    h_branches="\n".join(hb), meas_branches="\n".join(mb))
-    text += f"\n_NW = {max(nw, 0)}\n_MMAX = {max(mmax, 1)}\n"
+        tpl = {"ekf": T.EKF_BRANCH, "ukf": T.SIGMA_BRANCH, "pf": T.PF_BRANCH}[kind]
+        branches.append(tpl.format(kw="elif" if branches else "if", s=s))
+    if kind == "ekf":
+        branches.append(T.EKF_ELSE if branches else T.EKF_ELSE.replace("else:", "if True:"))
+    dispatch = "\n".join(branches) if branches else "                pass"
+    text = T.HEADER.format(deps=_deps(), imports="\n".join(imports))
     if kind == "pf":
-        text += _templates.PF
+        text += T.PF.format(step=step, noise=noise, dispatch=dispatch)
     else:
-        text += _templates.LOOP + (_templates.EKF if kind == "ekf" else _templates.UKF)
+        pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(step=step,
+                                                                           noise=noise)
+        upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
+        text += T.KF.replace("{predict}", pred).replace("{update}", upd)
     return text
 
 

@@ -22,8 +22,25 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from fusecli.filters.linalg import chol, chol_quad, chol_solve, symmetrize
-from fusecli.filters.manifold import boxplus
+from fusecli.filters.linalg import (
+    all_finite,
+    chol,
+    chol_quad,
+    chol_solve,
+    copy1,
+    copy2,
+    diag_ok,
+    matmul_into,
+    sandwich,
+    symmetrize,
+)
+from fusecli.filters.manifold import (
+    boxplus,
+    cov_to_err,
+    jac_to_err,
+    normalize_quat,
+    right_E,
+)
 
 Array = np.ndarray
 
@@ -128,3 +145,35 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
 def update_work(ne: int, mmax: int) -> Array:
     """Work array for ``ekf_update`` (and the UKF update)."""
     return np.zeros((2 * ne + 2 * mmax + 3, max(ne, mmax, 1)))
+
+
+@njit(cache=True)
+def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn: int,
+                smooth: bool, Phi: Array, Fe: Array, Qe: Array, Ene: Array, Fne: Array,
+                Pn: Array, W: Array, nz: Array, cnt: Array) -> bool:
+    """``x ← x⁻ = xn``, ``P ← F_e P F_eᵀ + Q_e`` (error coordinates); False if non-finite.
+
+    With ``smooth`` the transition is accumulated, ``Φ ← F_e Φ``. ``qn ≥ 0`` projects the
+    quaternion of an additive-form state onto the unit sphere.
+    """
+    normalize_quat(xn, qs)
+    jac_to_err(F, x, xn, qs, Ene, Fe)
+    cov_to_err(Qf, xn, qs, Fne, Ene, Qe)
+    if smooth:
+        matmul_into(Fe, Phi, Pn)
+        copy2(Phi, Pn)
+    sandwich(Fe, P, Qe, Pn, W, nz, cnt)
+    copy2(P, Pn)
+    copy1(x, xn)
+    normalize_quat(x, qn)
+    return all_finite(x) and diag_ok(P)
+
+
+@njit(cache=True)
+def ekf_update_h(x: Array, P: Array, y: Array, yhat: Array, H: Array, R: Array, thr: float,
+                 qs: int, He: Array, W: Array, xtmp: Array) -> tuple[int, float]:
+    """``ekf_update`` with the Jacobian H (m × n) of the full state mapped by E(x)."""
+    m = yhat.shape[0]
+    Hm = He[:m]
+    right_E(H, x, qs, Hm)
+    return ekf_update(x, P, y, yhat, Hm, R, thr, qs, W, xtmp)

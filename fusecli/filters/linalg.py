@@ -169,3 +169,18 @@ def matmul_into(A: Array, B: Array, out: Array) -> None:
 def zeros_work(n: int) -> tuple[Array, Array, Array]:
     """Work arrays for ``sandwich`` of an n×n product (W, nz, cnt)."""
     return np.zeros((n, n)), np.zeros((n, n), dtype=np.int64), np.zeros(n, dtype=np.int64)
+
+
+@njit(cache=True)
+def copy1(dst: Array, src: Array) -> None:
+    """``dst[i] = src[i]`` for i < len(src) (explicit loop: no shape-error strings compiled)."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@njit(cache=True)
+def copy2(dst: Array, src: Array) -> None:
+    """``dst[i, j] = src[i, j]`` over src's shape."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]

@@ -59,9 +59,12 @@ def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array
            truth: Array, out_nees: Array, qs: int, wk: tuple) -> None:
     """Write output row o: state, covariance (full or diagonal), NEES if truth is present."""
     ne = P.shape[0]
-    out_x[o, :] = x
+    for i in range(x.shape[0]):
+        out_x[o, i] = x[i]
     if full_cov:
-        out_P[o, :, :] = P
+        for i in range(ne):
+            for j in range(ne):
+                out_P[o, i, j] = P[i, j]
     else:
         for i in range(ne):
             out_P[o, i, 0] = P[i, i]

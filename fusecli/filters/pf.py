@@ -230,3 +230,37 @@ def resample(method: int, logw: Array, rng: Array, idx: Array, cdf: Array) -> No
             pts[j] = uniform(rng)
         pts.sort()
     _search(cdf, pts, idx, 0)
+
+
+@njit(cache=True)
+def add_noise(xi: Array, Lq: Array, z: Array, out: Array) -> None:
+    """``out = xi + Lq z`` (Lq lower triangular)."""
+    n = xi.shape[0]
+    for a in range(n):
+        s = xi[a]
+        for b in range(a + 1):
+            s += Lq[a, b] * z[b]
+        out[a] = s
+
+
+@njit(cache=True)
+def reweight(logw: Array, lik: Array) -> float:
+    """``log w += log-likelihood``, normalise; returns the ESS."""
+    for i in range(logw.shape[0]):
+        logw[i] += lik[i]
+    normalize_logw(logw)
+    return ess(logw)
+
+
+@njit(cache=True)
+def take(X: Array, idx: Array, Xb: Array, logw: Array) -> None:
+    """``X ← X[idx]`` and equal weights."""
+    npart = X.shape[0]
+    for i in range(npart):
+        for a in range(X.shape[1]):
+            Xb[i, a] = X[idx[i], a]
+    for i in range(npart):
+        for a in range(X.shape[1]):
+            X[i, a] = Xb[i, a]
+    for i in range(npart):
+        logw[i] = -math.log(npart)

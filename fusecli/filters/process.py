@@ -7,16 +7,15 @@ With ``Q_c = B_w diag(q) B_wᵀ`` (q: the PSD of w):
 * ``van_loan`` (2):      ``Q̄ = ∫₀ᵀ e^{Aτ} Q_c e^{Aᵀτ} dτ = Σ_{k≥0} T^{k+1}/(k+1)! 𝓛ᵏ(Q_c)``,
   ``𝓛(X) = A X + X Aᵀ``. The series (sparse A, O(nnz(A)·n) per term) is summed until the
   term is below 1e-17 of the sum; it converges for every T and is used while
-  ``2‖A‖₁T ≤ 1`` (≤ ~20 terms); beyond that the exact matrix exponential
-  (``sampling.van_loan_nb``) is used. For nilpotent A (integrators) the series is finite.
+  ``2‖A‖₁h ≤ ½``; a longer T is halved k times and doubled back exactly with
+  ``Q̄(2h) = Q̄(h) + e^{Ah} Q̄(h) e^{Aᵀh}`` (explicit loops, no BLAS, small compiled code).
+  For nilpotent A (integrators) the series is finite.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-from fusecli.models.sampling import van_loan_nb
 
 Array = np.ndarray
 
@@ -67,9 +66,75 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
         for i in range(n):
             s += abs(A[i, j])
         norm = max(norm, s)
-    if 2.0 * norm * T > 1.0:
-        out[:, :] = van_loan_nb(A, W1, T)
-        return
+    # scaling and doubling: Q(2h) = Q(h) + Φ(h) Q(h) Φ(h)ᵀ, Φ(2h) = Φ(h)²
+    k = 0
+    h = T
+    while 2.0 * norm * h > 0.5 and k < 60:
+        h *= 0.5
+        k += 1
+    _series(A, W1, h, norm, out, W2)
+    if k > 0:
+        Phi = np.empty((n, n))
+        _expm_series(A, h, Phi, W2)
+        M = np.empty((n, n))
+        for _ in range(k):
+            # M = Φ Q ; Q ← Q + M Φᵀ ; Φ ← Φ Φ
+            for i in range(n):
+                for j in range(n):
+                    s = 0.0
+                    for t in range(n):
+                        s += Phi[i, t] * out[t, j]
+                    M[i, j] = s
+            for i in range(n):
+                for j in range(i, n):
+                    s = 0.0
+                    for t in range(n):
+                        s += M[i, t] * Phi[j, t]
+                    out[i, j] += s
+                    if j != i:
+                        out[j, i] = out[i, j]
+            for i in range(n):
+                for j in range(n):
+                    s = 0.0
+                    for t in range(n):
+                        s += Phi[i, t] * Phi[t, j]
+                    M[i, j] = s
+            for i in range(n):
+                for j in range(n):
+                    Phi[i, j] = M[i, j]
+
+
+@njit(cache=True)
+def _expm_series(A: Array, h: float, E: Array, W: Array) -> None:
+    """``E = e^{Ah}`` by its Taylor series (for ‖A‖h ≤ 1/4)."""
+    n = A.shape[0]
+    term = np.eye(n)
+    for i in range(n):
+        for j in range(n):
+            E[i, j] = term[i, j]
+    for k in range(1, 30):
+        for i in range(n):
+            for j in range(n):
+                s = 0.0
+                for t in range(n):
+                    a = A[i, t]
+                    if a != 0.0:
+                        s += a * term[t, j]
+                W[i, j] = s * h / k
+        tmax = 0.0
+        for i in range(n):
+            for j in range(n):
+                term[i, j] = W[i, j]
+                E[i, j] += W[i, j]
+                tmax = max(tmax, abs(W[i, j]))
+        if tmax < 1e-18:
+            break
+
+
+@njit(cache=True)
+def _series(A: Array, W1: Array, T: float, norm: float, out: Array, W2: Array) -> None:
+    """Van Loan series ``Σ T^{k+1}/(k+1)! 𝓛ᵏ(Q_c)`` for Q_c in W1 (overwritten)."""
+    n = out.shape[0]
     # term_0 = T Qc; term_k = T/(k+1) 𝓛(term_{k−1})
     qmax = 0.0
     for i in range(n):

@@ -256,7 +256,7 @@ def run_filter(
     sidx = np.zeros((len(sensors), li), dtype=np.int64)
     sp = np.zeros((len(sensors), lp))
     R = np.zeros((len(sensors), mmax, mmax))
-    sens_desc: list[tuple[object, object, int, int] | None] = []
+    sens_desc: list[tuple[object, object, int, int, int] | None] = []
     for k, s in enumerate(sensors):
         if s is None:
             sens_desc.append(None)
@@ -265,9 +265,12 @@ def run_filter(
         sp[k, : len(s.p)] = s.p
         m = int(mlen[k])
         R[k, :m, :m] = s.R
-        sens_desc.append((s.kernels.h, s.kernels.H, len(s.idx), len(s.p)))
+        sens_desc.append((s.kernels.h, s.kernels.H, len(s.idx), len(s.p), m))
     mk = motion.kernels
-    mod = codegen.load(codegen.source(kind, (mk.f, mk.jac, mk.A, mk.Bw), sens_desc, nw, mmax))
+    route = 1 if motion.params.route == "discretized_linearization" else 0
+    qmeth = METHODS[motion.params.noise_discretization]
+    mod = codegen.load(codegen.source(kind, (mk.f, mk.jac, mk.A, mk.Bw), sens_desc, nw, mmax,
+                                      route, qmeth))
 
     # ---------------------------------------------------------------- state
     if state is not None:
@@ -284,12 +287,13 @@ def run_filter(
             sl = motion.quaternion_slice
             x[sl] /= np.linalg.norm(x[sl])
     t_last = np.array([t_start], dtype=np.int64)
-    route = 1 if motion.params.route == "discretized_linearization" else 0
     smooth = spec.smoother == "rts"
     full = spec.covariance == "full"
-    ints = np.array([METHODS[motion.params.noise_discretization], route, qs, qn,
+    ints = np.array([qmeth, route, qs, qn,
                      len(sensors) - 1 if virtual is not None else -1, int(full), int(smooth),
-                     _resampling_code(spec)], dtype=np.int64)
+                     _resampling_code(spec), nw, mmax]
+                    + [v for s in sensors for v in ((len(s.idx), len(s.p)) if s else (0, 0))],
+                    dtype=np.int64)
     alpha, beta, kappa = spec.ukf.effective()
     flts = np.array([spec.max_dt, spec.sub_dt or spec.max_dt, spec.pf.ess_threshold,
                      alpha, beta, kappa])

@@ -26,8 +26,18 @@ import math
 import numpy as np
 from numba import njit
 
-from fusecli.filters.linalg import chol, chol_quad, chol_solve, matmul_into, symmetrize
-from fusecli.filters.manifold import boxminus, boxplus
+from fusecli.filters.linalg import (
+    all_finite,
+    chol,
+    chol_quad,
+    chol_solve,
+    copy1,
+    copy2,
+    diag_ok,
+    matmul_into,
+    symmetrize,
+)
+from fusecli.filters.manifold import boxminus, boxplus, cov_to_err, normalize_quat
 
 Array = np.ndarray
 
@@ -106,7 +116,7 @@ def transition(D0: Array, Dn: Array, wc: Array, P: Array, L: Array, Pn: Array, P
     chol_solve(L, C, C)          # C ← P⁻¹ C = F̃ᵀ
     Ft = np.ascontiguousarray(C.T)
     matmul_into(Ft, Phi, tmp)
-    Phi[:, :] = tmp
+    copy2(Phi, tmp)
 
 
 @njit(cache=True)
@@ -158,7 +168,7 @@ def ukf_update(x: Array, P: Array, y: Array, Y: Array, D0: Array, wm: Array, wc:
             s += KT[a, i] * nu[a]
         d[i] = s
     boxplus(x, d, qs, xtmp)
-    x[:] = xtmp
+    copy1(x, xtmp)
     # P ← P − K S Kᵀ = P − C Kᵀ
     for i in range(ne):
         for j in range(ne):
@@ -168,3 +178,22 @@ def ukf_update(x: Array, P: Array, y: Array, Y: Array, D0: Array, wm: Array, wc:
             P[i, j] -= s
     symmetrize(P)
     return 0, nis
+
+
+@njit(cache=True)
+def ukf_predict(x: Array, P: Array, chin: Array, wm: Array, wc: Array, qs: int, qn: int,
+                smooth: bool, Phi: Array, Qf: Array, D0: Array, Dn: Array, L: Array,
+                xm: Array, Pn: Array, Qe: Array, Fne: Array, Ene: Array, C: Array,
+                tmp: Array) -> bool:
+    """Finish the UKF time update from the propagated sigma points ``chin``; False if bad."""
+    mean_cov(chin, wm, wc, qs, xm, Pn, Dn)
+    cov_to_err(Qf, xm, qs, Fne, Ene, Qe)
+    if smooth:
+        transition(D0, Dn, wc, P, L, Pn, Phi, C, tmp)
+    ne = P.shape[0]
+    for i in range(ne):
+        for j in range(ne):
+            P[i, j] = Pn[i, j] + Qe[i, j]
+    copy1(x, xm)
+    normalize_quat(x, qn)
+    return all_finite(x) and diag_ok(P)
