@@ -392,8 +392,9 @@ def _log_standstill(rec: rr.RecordingStream, r: RunResult) -> None:
                            f"threshold {float(threshold):.3g}")
     if r.rests:
         t, v = rest_step(r.rests)
+        # no aggregation: averaging the 1-ns-apart step corners over a pixel would draw 0.5
         _lines(rec, "standstill/at_rest", ["at rest (0/1)"], colors=[(40, 160, 40, 255)],
-               width=2.0)
+               width=2.0, aggregation="Off")
         _scalars(rec, "standstill/at_rest", t, v)
         iv = np.asarray(sorted(r.rests), np.int64).reshape(-1, 2)
         te = iv.ravel()

@@ -279,6 +279,8 @@ def test_standstill_step_and_events(written: tuple[RunResult, Rec, Path]) -> Non
         inside = (step_t >= t0) & (step_t <= t1)
         assert inside.sum() == 2 and (step_v[inside] == 1).all()
         assert step_v[step_t == t0 - 1] == 0 and step_v[step_t == t1 + 1] == 0
+    policy = rec.static["/standstill/at_rest"]["SeriesLines:aggregation_policy"]
+    assert policy == [rr.components.AggregationPolicy.Off.value]  # averaging blurs the step
     ev_t = rec.sorted_times("/standstill/events").astype(np.int64)
     np.testing.assert_array_equal(ev_t, np.sort(np.ravel(r.rests)))
     texts = [s for rb in rec.timed["/standstill/events"]
