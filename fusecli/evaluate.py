@@ -67,17 +67,32 @@ class Score:
         return dict(self.__dict__)
 
 
+def umeyama_rigid(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation R and translation t minimising Σ‖R src_i + t − dst_i‖² (Umeyama, no scale)."""
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    C = (dst - mu_d).T @ (src - mu_s) / len(src)
+    U, _, Vt = np.linalg.svd(C)
+    S = np.eye(src.shape[1])
+    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
+        S[-1, -1] = -1.0
+    R = U @ S @ Vt
+    return R, mu_d - R @ mu_s
+
+
 def _rms_deg(a: np.ndarray) -> float:
     return float(np.degrees(np.sqrt(np.mean(a * a))))
 
 
 def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
           t_ref_ns: np.ndarray, q_ref: np.ndarray | None, pos_ref: np.ndarray | None,
-          moving: np.ndarray | None = None, *, skip_s: float = 0.0) -> Score:
+          moving: np.ndarray | None = None, *, skip_s: float = 0.0,
+          align: bool = False) -> Score:
     """Score estimates (at t_ns) against truth (at t_ref_ns) over their common time span.
 
     ``moving`` (per truth sample, bool) restricts attitude RMS to moving samples;
-    ``skip_s`` ignores the first seconds (filter convergence).
+    ``skip_s`` ignores the first seconds (filter convergence); ``align`` first fits the rigid
+    transform (rotation + translation, Umeyama) that best maps the estimated positions onto the
+    truth — for dead reckoning, whose frame is its own start pose (evo's ``--align``).
     """
     lo, hi = max(t_ns[0], t_ref_ns[0]), min(t_ns[-1], t_ref_ns[-1])
     sel = (t_ns >= lo + skip_s * 1e9) & (t_ns <= hi)
@@ -99,7 +114,14 @@ def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
         out.attitude_inclination_deg = _rms_deg(inc)
     if pos is not None and pos_ref is not None:
         pr = np.column_stack([np.interp(t, t_ref_ns, pos_ref[:, j]) for j in range(3)])
-        err = np.linalg.norm(pos[sel] - pr, axis=1)
+        pe = pos[sel]
+        if align:
+            planar = np.allclose(pe[:, 2], 0) and np.allclose(pr[:, 2], 0)
+            d = 2 if planar else 3
+            R, tr = umeyama_rigid(pe[:, :d], pr[:, :d])
+            pe = pe.copy()
+            pe[:, :d] = pe[:, :d] @ R.T + tr
+        err = np.linalg.norm(pe - pr, axis=1)
         out.position_rmse_m = float(np.sqrt(np.mean(err**2)))
         out.position_final_m = float(err[-1])
         out.position_max_m = float(err.max())

@@ -68,9 +68,14 @@ def detect_rests(log: SensorLog) -> Any:
     gyr = (log["gyr"].t_ns, log["gyr"].values) if "gyr" in log else None
     acc = (log["acc"].t_ns, log["acc"].values) if "acc" in log else None
     try:
-        return detect_standstill(gyr, acc)
+        res = detect_standstill(gyr, acc)
     except FuseError:
         return None
+    if "wheels" in log:
+        from fusecli.calibration.standstill import restrict_to_still_wheels
+
+        res = restrict_to_still_wheels(res, log["wheels"].t_ns, log["wheels"].values)
+    return res
 
 
 def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = None,

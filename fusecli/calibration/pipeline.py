@@ -30,7 +30,12 @@ from fusecli.calibration.result import (
     WheelCalibration,
     from_ellipsoid,
 )
-from fusecli.calibration.standstill import G0, RestNoise, detect_standstill
+from fusecli.calibration.standstill import (
+    G0,
+    RestNoise,
+    detect_standstill,
+    restrict_to_still_wheels,
+)
 from fusecli.calibration.wheel_radius import fit_wheel_radii_gnss, fit_wheel_ratio_gyro
 from fusecli.errors import ConfigError, InputError
 from fusecli.log import SensorLog
@@ -96,6 +101,11 @@ def calibrate_log(
         )
         st = o["standstill"]
         res = detect_standstill(gyr, acc, noise=noise, **st)
+        if has["wheels"]:
+            w = log["wheels"]
+            res = restrict_to_still_wheels(res, w.t_ns, w.values,
+                                           min_duration_s=float(st["min_duration_s"]))
+            say("stand-still: rests restricted to times when the wheels stand still")
         iv = res.intervals_ns
         say(
             f"stand-still: {len(iv)} rest interval(s), "

@@ -34,6 +34,8 @@ Reported interval bounds are the first and last window centre that passed the te
 
 from __future__ import annotations
 
+import dataclasses
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -94,6 +96,49 @@ def in_intervals(t_ns: np.ndarray, intervals_ns: np.ndarray) -> np.ndarray:
     out = np.zeros(t.shape, dtype=bool)
     out[ok] = t[ok] <= iv[k[ok], 1]
     return out
+
+
+def intersect_intervals(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Intersection of two sorted lists of disjoint closed intervals, shape (M, 2)."""
+    a = np.asarray(a, dtype=np.int64).reshape(-1, 2)
+    b = np.asarray(b, dtype=np.int64).reshape(-1, 2)
+    out, i, j = [], 0, 0
+    while i < len(a) and j < len(b):
+        lo, hi = max(a[i, 0], b[j, 0]), min(a[i, 1], b[j, 1])
+        if lo <= hi:
+            out.append((lo, hi))
+        if a[i, 1] < b[j, 1]:
+            i += 1
+        else:
+            j += 1
+    return np.array(out, dtype=np.int64).reshape(-1, 2)
+
+
+def still_wheel_intervals(t_ns: np.ndarray, wheels: np.ndarray,
+                          max_rate: float = 0.05) -> np.ndarray:
+    """Intervals where every wheel turns slower than ``max_rate`` rad/s (the vehicle stands)."""
+    still = np.all(np.abs(np.asarray(wheels)) < max_rate, axis=1)
+    r = runs(still)
+    t = np.asarray(t_ns, dtype=np.int64)
+    return np.stack([t[r[:, 0]], t[r[:, 1]]], axis=1) if len(r) else np.zeros((0, 2), np.int64)
+
+
+def restrict_to_still_wheels(res: StandstillResult, t_wheels_ns: np.ndarray,
+                             wheels: np.ndarray, min_duration_s: float = 0.5,
+                             max_rate: float = 0.05) -> StandstillResult:
+    """Keep only the rests during which the wheels stand still too.
+
+    An IMU alone cannot tell a vehicle at rest from one cruising straight or turning at a
+    constant rate (a constant yaw rate looks like a gyro bias); with wheel speeds it can.
+    """
+    iv = intersect_intervals(res.intervals_ns, still_wheel_intervals(t_wheels_ns, wheels,
+                                                                     max_rate))
+    if len(iv):
+        iv = iv[(iv[:, 1] - iv[:, 0]) >= int(min_duration_s * 1e9)]
+    flags = in_intervals(res.t_ns, iv)
+    params = dict(res.params)
+    params["wheels_still_below_rad_s"] = max_rate
+    return dataclasses.replace(res, flags=flags, intervals_ns=iv, params=params)
 
 
 def merge_gaps(intervals_ns: np.ndarray, max_gap_ns: int) -> np.ndarray:

@@ -104,6 +104,12 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("fuse: interrupted", err=True)
         sys.exit(130)
+    except Exception as err:  # a bug: say so on one line; FUSE_DEBUG=1 shows the traceback
+        if os.environ.get("FUSE_DEBUG"):
+            raise
+        click.echo(f"fuse: internal error: {type(err).__name__}: {err} — this is a bug in "
+                   "fuse; rerun with FUSE_DEBUG=1 for the traceback and report it", err=True)
+        sys.exit(1)
     try:
         sys.stdout.flush()
     except (BrokenPipeError, OSError):

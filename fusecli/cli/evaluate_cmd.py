@@ -79,8 +79,12 @@ def load_trajectory(path: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarra
                    "'moving' column).")
 @click.option("--skip", type=float, default=0.0, show_default=True,
               help="Ignore the first seconds (filter convergence).")
+@click.option("--align", is_flag=True,
+              help="Rigidly align the estimated positions to the truth first (Umeyama; for "
+                   "dead reckoning, whose frame is its start pose).")
 @click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
-def command(trajectory: str, truth: str, all_samples: bool, skip: float, as_json: bool) -> None:
+def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: bool,
+            as_json: bool) -> None:
     """Score TRAJECTORY (trajectory.csv or .tum) against TRUTH (a truth CSV or TUM file).
 
     Attitude error of e = q_est ⊗ q_ref⁻¹: total 2·acos|w|, heading 2·atan|z/w|, inclination
@@ -91,6 +95,7 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, as_json
       fuse run configs/ahrs.yaml sample_logs/phone.csv -o out/
       fuse evaluate out/trajectory.csv sample_logs/phone.truth.csv
       fuse evaluate out/trajectory.tum groundtruth.tum --all-samples --json
+      fuse evaluate odo/trajectory.csv sample_logs/car.truth.csv --align
     """
     from fusecli.evaluate import score
 
@@ -113,7 +118,8 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, as_json
         moving = moving[keep] if moving is not None else None
     else:
         tr_q = tr
-    s = score(t, q, pos, tr_q, qr, pr if pr is not None else None, moving, skip_s=skip)
+    s = score(t, q, pos, tr_q, qr, pr if pr is not None else None, moving, skip_s=skip,
+              align=align)
     out = s.as_dict()
     out["over"] = "moving samples" if moving is not None else "all samples"
     if as_json:

@@ -75,6 +75,12 @@ def _profile(duration: float, rng: np.random.Generator, t: np.ndarray) -> tuple[
     w = 0.5 - 0.5 * np.cos(np.pi * s)
     v = v_knots[idx] * (1 - w) + v_knots[idx + 1] * w
     kappa = k_knots[idx] * (1 - w) + k_knots[idx + 1] * w
+    # real stops: standing still for the first 4 s and for 5 s at the middle knot
+    v[t < 4.0] = 0.0
+    mid = knots[n_seg // 2]
+    late = t >= mid
+    v_late = np.interp(t[late] - 5.0, t, v)
+    v[late] = np.where(t[late] < mid + 5.0, 0.0, v_late)
     return v, kappa
 
 
