@@ -106,14 +106,14 @@ __all__ = [
 class AttitudeParams:
     """Parameters of the attitude EKF (SI units; defaults are phone-grade, tuned on simulation)."""
 
-    gyro_noise: float = 3e-4  # gyro white-noise density [rad/s/√Hz]
-    gyro_bias_rw: float = 2e-5  # gyro bias random walk [rad/s²/√Hz]
-    acc_noise: float = 0.15  # accelerometer noise incl. unmodelled linear acceleration [m/s²]
-    acc_norm_gain: float = 1.0  # adaptive R: multiplies ||a| − g| [-]
-    acc_gyro_gain: float = 0.5  # adaptive R: multiplies |ω| [m/s² per rad/s]
+    gyro_noise: float = 1.5e-4  # gyro white-noise density [rad/s/√Hz]
+    gyro_bias_rw: float = 5e-5  # gyro bias random walk [rad/s²/√Hz]
+    acc_noise: float = 2.0  # accelerometer noise incl. unmodelled linear acceleration [m/s²]
+    acc_norm_gain: float = 0.5  # adaptive R: multiplies ||a| − g| [-]
+    acc_gyro_gain: float = 0.25  # adaptive R: multiplies |ω| [m/s² per rad/s]
     mag_noise: float = 1.0  # magnetometer noise incl. calibration residuals [µT]
     mag_heading_noise: float = 0.0  # extra heading noise [rad]
-    acc_gate_alpha: float = 1e-3  # false-alarm rate of the acc χ² gate (0: no gate)
+    acc_gate_alpha: float = 1e-2  # false-alarm rate of the acc χ² gate (0: no gate)
     mag_gate_alpha: float = 1e-4  # false-alarm rate of the mag χ² gate (0: no gate)
     acc_max_reject_s: float = 2.0
     mag_max_reject_s: float = 20.0
@@ -125,14 +125,19 @@ class AttitudeParams:
     init_tilt_std: float = 0.05  # [rad]
     init_heading_std: float = 0.2  # [rad] with magnetometer; π without
     init_bias_std: float = 0.02  # [rad/s]
-    gyro_scale_noise: float = 0.0  # rate-dependent gyro noise [√s]: σ_g² += (c |ω|)² (scale)
-    mag_gyro_gain: float = 0.0  # [s] mag noise std += c |ω| |m| (latency, held samples)
+    gyro_scale_noise: float = 3e-3  # rate-dependent gyro noise [√s]: σ_g² += (c |ω|)² (scale)
+    mag_gyro_gain: float = 0.01  # [s] mag noise std += c |ω| |m| (latency, held samples)
     mag_skip_repeats: bool = True  # skip magnetometer samples identical to the previous one
-    rest_gyro_noise: float = 0.0  # zero-rate update std per gyro sample at rest [rad/s] (0: off)
+    rest_gyro_noise: float = 3e-3  # zero-rate update std per gyro sample at rest [rad/s] (0: off)
     rest_th_gyr: float = 0.035  # rest: |ω − ω_lp|, |ω_lp − b| below [rad/s] (2 °/s)
     rest_th_acc: float = 0.5  # rest: |a − a_lp| below [m/s²]
     rest_min_s: float = 1.5  # rest confirmed after [s]
     rest_filter_tau: float = 0.5  # time constant of the rest low-pass filters [s]
+    mag_new_s: float = 0.0  # a rejected field stable this long becomes the reference [s] (0: off)
+    mag_new_keep_heading: bool = True  # a new field reference keeps the current heading
+    mag_candidate_tol: float = 0.05  # candidate stable while |m_w − c| < tol |c| + 3σ [-]
+    mag_norm_th: float = 0.1  # reject when ||m| − |m_ref|| > th |m_ref| [-] (0: off)
+    mag_dip_th: float = 0.175  # reject when |dip − dip_ref| > th [rad] (0: off; 10°)
 
     def __post_init__(self) -> None:
         """Validate ranges."""
@@ -199,6 +204,11 @@ def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     co[ak.CO_REST_TH_ACC] = p.rest_th_acc
     co[ak.CO_REST_MIN_T] = p.rest_min_s * 1e9
     co[ak.CO_REST_ALPHA_TAU] = p.rest_filter_tau
+    co[ak.CO_MAG_NEW_T] = p.mag_new_s * 1e9
+    co[ak.CO_MAG_KEEP_HEADING] = 1.0 if p.mag_new_keep_heading else 0.0
+    co[ak.CO_MAG_CAND_TOL] = p.mag_candidate_tol
+    co[ak.CO_MAG_NORM_TH] = p.mag_norm_th
+    co[ak.CO_MAG_DIP_TH] = p.mag_dip_th
     return co
 
 
@@ -354,6 +364,8 @@ class AttitudeFilter:
         ist[ak.IST_MAG_REJ_START] = -1
         ist[ak.IST_REST_START] = -1
         ist[ak.IST_T_GYR] = -1
+        ist[ak.IST_MC_START] = -1
+        st[ak.ST_MUY] = 1.0
         if use_mag:
             Rm = _rot(q)
             mw = Rm @ np.asarray(mag, dtype=float)

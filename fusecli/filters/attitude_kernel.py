@@ -34,7 +34,11 @@ ST_GLP = 48  # 3: low-passed gyro (rest detection)
 ST_ALP = 51  # 3: low-passed accelerometer (rest detection)
 ST_ALAST = 54  # 3: last accelerometer sample
 ST_WLAST = 57  # 3: last gyro sample (raw)
-ST_LEN = 60
+ST_MUX = 60  # horizontal unit direction of the field reference (world), x
+ST_MUY = 61  # ... y (initially (0, 1): the field at start defines north)
+ST_MC = 62  # 3: candidate new field (world frame) while the reference is rejected
+ST_MREJ_A = 65  # trace of the attitude covariance when the current rejection run started
+ST_LEN = 66
 
 IST_T = 0
 IST_ACC_REJ_START = 1
@@ -48,7 +52,9 @@ IST_REST_INIT = 8  # 1: the rest low-pass filters are initialised
 IST_N_REST = 9  # number of zero-rate pseudo-measurements applied
 IST_T_GYR = 10  # [ns] stamp of the last gyro sample (-1: none yet)
 IST_ALAST_VALID = 11  # 1: ST_ALAST holds a sample
-IST_LEN = 12
+IST_MC_START = 12  # [ns] since when the candidate field is stable (-1: no candidate)
+IST_N_MAG_NEWREF = 13  # number of re-referencings of the magnetic field
+IST_LEN = 14
 
 # ---- coefficient layout --------------------------------------------------------------------
 CO_GYR_VAR = 0  # gyro noise PSD sigma_g^2 [rad^2/s]
@@ -74,7 +80,12 @@ CO_REST_MIN_T = 19  # [ns] rest confirmed after this long
 CO_REST_ALPHA_TAU = 20  # [s] time constant of the rest low-pass filters
 CO_REST_VAR = 21  # [(rad/s)^2] zero-rate pseudo-measurement variance per gyro sample (<=0: off)
 CO_MAG_SKIP_REPEAT = 22  # 1: skip magnetometer samples identical to the previous one
-CO_LEN = 24
+CO_MAG_NEW_T = 23  # [ns] a rejected field stable this long becomes the reference (<=0: off)
+CO_MAG_KEEP_HEADING = 24  # 1: a new reference keeps the current heading (no jump)
+CO_MAG_CAND_TOL = 25  # [-] candidate stable while |m_w - c| < tol |c| (+ 3 sigma)
+CO_MAG_NORM_TH = 26  # [-] reject when ||m| - |m_ref|| > th |m_ref| (<=0: off)
+CO_MAG_DIP_TH = 27  # [rad] reject when |dip - dip_ref| > th (<=0: off)
+CO_LEN = 28
 
 # ---- work array layout ---------------------------------------------------------------------
 W_R = 0  # 9: rotation matrix body->world
@@ -491,17 +502,24 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
     gate = co[CO_MAG_GATE]
     if ist[IST_MAG_REF] == 0:
         # first field seen after an initialisation without magnetometer: it is the reference
+        # and it defines north
         st[ST_MH] = h
         st[ST_MV] = vz
+        st[ST_MUX] = 0.0
+        st[ST_MUY] = 1.0
         ist[IST_MAG_REF] = 1
         gate = 0.0
-    mvar = co[CO_MAG_VAR] + co[CO_MAG_GYR_GAIN] ** 2 * w2 * (h2 + vz * vz)
+    # the rate-dependent part (latency, held samples) weights the update but does not open the
+    # gate: at fast rotation a disturbed field would otherwise pass
+    mvar_gate = co[CO_MAG_VAR]
+    mvar = mvar_gate + co[CO_MAG_GYR_GAIN] ** 2 * w2 * (h2 + vz * vz)
     nis = math.nan
     if gate > 0.0:
         mh = st[ST_MH]
-        mv = st[ST_MV]
-        # world-frame residual R y - m_ref = M dtheta + n, m_ref = (0, mh, mv),
-        # M = [m_ref]x = [[0, -mv, mh], [mv, 0, 0], [-mh, 0, 0]];  S = M A M^T + mvar I
+        rx = mh * st[ST_MUX]
+        ry = mh * st[ST_MUY]
+        rz = st[ST_MV]
+        # world-frame residual R y - m_ref = M dtheta + n, M = [m_ref]x;  S = M A M^T + mvar I
         p = ST_P
         a00 = st[p]
         a01 = st[p + 1]
@@ -509,32 +527,99 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
         a11 = st[p + 7]
         a12 = st[p + 8]
         a22 = st[p + 14]
-        # rows of M A
-        m00 = -mv * a01 + mh * a02
-        m01 = -mv * a11 + mh * a12
-        m02 = -mv * a12 + mh * a22
-        s00 = -mv * m01 + mh * m02 + mvar
-        s01 = mv * m00
-        s02 = -mh * m00
-        s11 = mv * mv * a00 + mvar
-        s12 = -mv * mh * a00
-        s22 = mh * mh * a00 + mvar
-        nis = inv3_sym_quad(s00, s01, s02, s11, s12, s22, vx, vy - mh, vz - mv)
-        if nis > gate:
+        # during a rejection run the gate does not loosen as the (unobserved) heading
+        # uncertainty grows: A is scaled down to the trace it had when the run started
+        tr = a00 + a11 + a22
+        if ist[IST_MAG_REJ_START] >= 0 and tr > st[ST_MREJ_A] > 0.0:
+            f = st[ST_MREJ_A] / tr
+            a00 *= f
+            a01 *= f
+            a02 *= f
+            a11 *= f
+            a12 *= f
+            a22 *= f
+        # M = [[0, -rz, ry], [rz, 0, -rx], [-ry, rx, 0]]; rows of M A
+        n00 = -rz * a01 + ry * a02
+        n01 = -rz * a11 + ry * a12
+        n02 = -rz * a12 + ry * a22
+        n10 = rz * a00 - rx * a02
+        n11 = rz * a01 - rx * a12
+        n12 = rz * a02 - rx * a22
+        n20 = -ry * a00 + rx * a01
+        n21 = -ry * a01 + rx * a11
+        s00 = -rz * n01 + ry * n02 + mvar_gate
+        s01 = rz * n00 - rx * n02
+        s02 = -ry * n00 + rx * n01
+        s11 = rz * n10 - rx * n12 + mvar_gate
+        s12 = -ry * n10 + rx * n11
+        s22 = -ry * n20 + rx * n21 + mvar_gate
+        nis = inv3_sym_quad(s00, s01, s02, s11, s12, s22, vx - rx, vy - ry, vz - rz)
+        bad = nis > gate
+        nth = co[CO_MAG_NORM_TH]
+        if nth > 0.0:
+            nref = math.sqrt(mh * mh + rz * rz)
+            if abs(math.sqrt(h2 + vz * vz) - nref) > nth * nref:
+                bad = True
+        dth = co[CO_MAG_DIP_TH]
+        if dth > 0.0 and abs(math.atan2(vz, h) - math.atan2(rz, mh)) > dth:
+            bad = True
+        if bad:
             start = ist[IST_MAG_REJ_START]
             if start < 0:
                 ist[IST_MAG_REJ_START] = t
                 start = t
-            if t - start <= co[CO_MAG_MAX_REJ]:
+                st[ST_MREJ_A] = tr
+            # candidate new field: low-passed world-frame field during the rejection, stable
+            # while the samples stay close to it
+            if ist[IST_MC_START] < 0:
+                st[ST_MC] = vx
+                st[ST_MC + 1] = vy
+                st[ST_MC + 2] = vz
+                ist[IST_MC_START] = t
+            else:
+                st[ST_MC] += 0.1 * (vx - st[ST_MC])
+                st[ST_MC + 1] += 0.1 * (vy - st[ST_MC + 1])
+                st[ST_MC + 2] += 0.1 * (vz - st[ST_MC + 2])
+                cx = st[ST_MC]
+                cy = st[ST_MC + 1]
+                cz = st[ST_MC + 2]
+                d2 = (vx - cx) ** 2 + (vy - cy) ** 2 + (vz - cz) ** 2
+                tol = co[CO_MAG_CAND_TOL] * math.sqrt(cx * cx + cy * cy + cz * cz) + 3.0 * \
+                    math.sqrt(mvar)
+                if d2 > tol * tol:
+                    ist[IST_MC_START] = t
+            new_ref = False
+            newt = co[CO_MAG_NEW_T]
+            if newt > 0.0 and t - ist[IST_MC_START] >= newt:
+                new_ref = True
+                vx0 = st[ST_MC]
+                vy0 = st[ST_MC + 1]
+                vz0 = st[ST_MC + 2]
+            elif t - start > co[CO_MAG_MAX_REJ]:
+                new_ref = True  # rejected for too long: the field itself changed
+                vx0 = vx
+                vy0 = vy
+                vz0 = vz
+            if not new_ref:
                 ist[IST_N_MAG_REJ] += 1
                 return nis, False
-            # rejected for too long: the field itself changed, take the new one as reference
-            st[ST_MH] = h
-            st[ST_MV] = vz
+            h0 = math.sqrt(vx0 * vx0 + vy0 * vy0)
+            st[ST_MH] = h0
+            st[ST_MV] = vz0
+            if co[CO_MAG_KEEP_HEADING] > 0.5 and h0 > 0.0:
+                st[ST_MUX] = vx0 / h0
+                st[ST_MUY] = vy0 / h0
+            else:
+                st[ST_MUX] = 0.0
+                st[ST_MUY] = 1.0
+            ist[IST_N_MAG_NEWREF] += 1
+    ist[IST_MC_START] = -1
     ist[IST_MAG_REJ_START] = -1
-    # heading-only update: r = angle(ref) - angle(meas) in the horizontal plane, ref along +y,
-    # = pi/2 - atan2(vy, vx) wrapped = atan2(vx, vy)
-    r = small_atan2(vx, vy)
+    # heading-only update: r = angle(ref) - angle(meas) in the horizontal plane, ref along
+    # u = (ux, uy): r = atan2(u x v, u . v) (= atan2(vx, vy) for u = (0, 1))
+    ux = st[ST_MUX]
+    uy = st[ST_MUY]
+    r = small_atan2(uy * vx - ux * vy, ux * vx + uy * vy)
     hh = max(h, co[CO_MAG_HMIN])
     inv_h2 = 1.0 / (hh * hh)
     scalar_update(st, W, -vz * vx * inv_h2, -vz * vy * inv_h2, 1.0, r,

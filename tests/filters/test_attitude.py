@@ -169,7 +169,7 @@ def test_mag_heading_update_matches_dense_ekf_with_fd_jacobian(lock: bool) -> No
 
 
 def test_propagation_matches_dense_phi_p_phit() -> None:
-    """P ← Φ P Φᵀ + Q with Φ = [[I, −R dt], [0, I]] and q ← q ⊗ Exp((ω − b) dt)."""
+    """P ← Φ P Φᵀ + Q, Φ = [[I, −R dt], [0, I]], Q_θ = (σ_g² + c²|ω − b|²) dt, q ← q ⊗ Exp."""
     p = AttitudeParams()
     f = AttitudeFilter(p)
     f.initialize(0, np.array([0.3, -0.2, 9.7]), np.array([10.0, 15.0, -40.0]))
@@ -186,7 +186,8 @@ def test_propagation_matches_dense_phi_p_phit() -> None:
     s1 = f.save()
     Phi = np.eye(6)
     Phi[:3, 3:] = -_rot(q0) * dt
-    Q = np.diag([p.gyro_noise**2 * dt] * 3 + [p.gyro_bias_rw**2 * dt] * 3)
+    qg = (p.gyro_noise**2 + p.gyro_scale_noise**2 * float(np.sum((w - b0) ** 2))) * dt
+    Q = np.diag([qg] * 3 + [p.gyro_bias_rw**2 * dt] * 3)
     np.testing.assert_allclose(s1.P, Phi @ P0 @ Phi.T + Q, atol=1e-14)
     np.testing.assert_allclose(s1.q, _qmul(q0, _qexp((w - b0) * dt)), atol=1e-14)
 
@@ -244,7 +245,8 @@ def test_monte_carlo_nees_consistent() -> None:
     gn, bstd, brw, an, mn = 3e-4, 0.01, 2e-5, 2e-3, 0.5
     p = AttitudeParams(gyro_noise=gn, gyro_bias_rw=brw, acc_noise=an * math.sqrt(rate),
                        acc_norm_gain=0.0, acc_gyro_gain=0.0, mag_noise=mn, acc_gate_alpha=0.0,
-                       mag_gate_alpha=0.0, init_bias_std=bstd, mag_tilt_lock=True)
+                       mag_gate_alpha=0.0, init_bias_std=bstd, mag_tilt_lock=True,
+                       gyro_scale_noise=0.0, rest_gyro_noise=0.0, mag_gyro_gain=0.0)
     nees = []
     for seed in range(n_runs):
         sim = simulate_imu(15.0, rate_hz=rate, seed=1000 + seed, gyro_noise=gn,
