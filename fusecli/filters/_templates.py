@@ -19,10 +19,22 @@ from fusecli.filters import ukf as _ukf
 {imports}
 '''
 
-STEP_LIN = "F, G = _jac({x}, u, h, mp)"
-STEP_DISC = "F, G = _zoh(_A({x}, u, mp), _Bw({x}, u, mp), h)"
-NOISE_VL = "_pr.discrete_q(2, _A({x}, u, mp), _Bw({x}, u, mp), F, qw, h, Qf, W1, W2)"
-NOISE_OTHER = "_pr.discrete_q({qmeth}, F, _Bw({x}, u, mp), F, qw, h, Qf, W1, W2)"
+# one branch per motion model of the module: Jacobians at {x} by the route, then Q̄
+MOTION_BRANCH = """{ind}{kw} mid == {k}:
+{ind}    A = _A{k}({x}, u, mp)
+{ind}    Bw = _Bw{k}({x}, u, mp)
+{ind}    if route == 1:
+{ind}        F, G = _zoh(A, Bw, h)
+{ind}    else:
+{ind}        F, G = _jac{k}({x}, u, h, mp)"""
+MOTION_ELSE = """{ind}else:
+{ind}    A = np.zeros((1, 1))
+{ind}    Bw = A
+{ind}    F = A"""
+NOISE = "_pr.discrete_q(qmeth, A, Bw, F, qw, h, Qf, W1, W2)"
+# propagation of one state / all sigma points / all particles through f
+F_BRANCH = """{ind}{kw} mid == {k}:
+{ind}    {body}"""
 
 # ---------------------------------------------------------------------------- EKF / UKF
 KF = '''
@@ -31,7 +43,8 @@ KF = '''
 def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
         sidx, sp, R, mlen, role, in_map, thr, out_x, out_P, ev_nis, ev_flag, truth, out_nees,
         sm_xf, sm_Pf, sm_xp, sm_Pp, sm_Phi):
-    qs, qn, vsens, full_cov, smooth = ints[2], ints[3], ints[4], ints[5], ints[6] != 0
+    qmeth, route, qs, qn, vsens = ints[0], ints[1], ints[2], ints[3], ints[4]
+    full_cov, smooth, mid = ints[5], ints[6] != 0, ints[10]
     max_dt, sub_dt = flts[0], flts[1]
     n = x.shape[0]
     ne = P.shape[0]
@@ -93,6 +106,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                 yv = ev_y[e]
                 ts = thr[s]
             m = mlen[s]
+            kid, li, lp = ints[11 + 3 * s], ints[12 + 3 * s], ints[13 + 3 * s]
 {update}
             if st < 0:
                 return e, _lp.ERR_UPDATE
@@ -114,8 +128,8 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
     return -1, 0
 '''
 
-EKF_PREDICT = '''                xn = _f(x, u, w0, h, mp)
-                {step}
+EKF_PREDICT = '''{fprop}
+{step}
                 {noise}
                 ok = _ekf.ekf_predict(x, P, xn, F, Qf, qs, qn, smooth, Phi, Fe, Qe, Ene, Fne,
                                       Pn, SW, nz, cnt)'''
@@ -124,18 +138,17 @@ EKF_UPDATE = '''{dispatch}
             st, nis = _ekf.ekf_update_h(x, P, yv[:m], yhat, H, R[s, :m, :m], ts, qs, He, upd,
                                         xtmp)'''
 
-EKF_BRANCH = '''            {kw} s == {s}:
-                yhat = _h{s}(x, sidx[{s}, :ints[10 + 2 * {s}]], sp[{s}, :ints[11 + 2 * {s}]])
-                H = _H{s}(x, sidx[{s}, :ints[10 + 2 * {s}]], sp[{s}, :ints[11 + 2 * {s}]])'''
+EKF_BRANCH = '''            {kw} kid == {k}:
+                yhat = _h{k}(x, sidx[s, :li], sp[s, :lp])
+                H = _H{k}(x, sidx[s, :li], sp[s, :lp])'''
 EKF_ELSE = '''            else:
                 yhat = np.zeros(1)
                 H = np.zeros((1, n))'''
 
 UKF_PREDICT = '''                ok = _ukf.sigma_points(x, P, qs, gam[0], chi, L, D0)
                 if ok:
-                    for i in range(ns):
-                        _la.copy1(chin[i], _f(chi[i], u, w0, h, mp))
-                    {step}
+{fprop}
+{step}
                     {noise}
                     ok = _ukf.ukf_predict(x, P, chin, wm, wc, qs, qn, smooth, Phi, Qf, D0, Dn,
                                           L, xm, Pn, Qe, Fne, Ene, Fe, SW)'''
@@ -147,10 +160,9 @@ UKF_UPDATE = '''            st = -1
                 st, nis = _ukf.ukf_update(x, P, yv[:m], Y[:, :m], D0, wm, wc, R[s, :m, :m],
                                           ts, qs, upd, xtmp)'''
 
-SIGMA_BRANCH = '''                {kw} s == {s}:
+SIGMA_BRANCH = '''                {kw} kid == {k}:
                     for i in range(ns):
-                        _la.copy1(Y[i], _h{s}(chi[i], sidx[{s}, :ints[10 + 2 * {s}]],
-                                              sp[{s}, :ints[11 + 2 * {s}]]))'''
+                        _la.copy1(Y[i], _h{k}(chi[i], sidx[s, :li], sp[s, :lp]))'''
 
 # ---------------------------------------------------------------------------- PF
 PF = '''
@@ -159,7 +171,7 @@ PF = '''
 def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts,
         sidx, sp, R, mlen, role, in_map, thr, out_x, out_P, ev_nis, ev_flag, truth, out_nees,
         rng, ev_ess):
-    full_cov, resampling = ints[5], ints[7]
+    qmeth, route, full_cov, resampling, mid = ints[0], ints[1], ints[5], ints[7], ints[10]
     max_dt, sub_dt, ess_thr = flts[0], flts[1], flts[2]
     npart, n = X.shape
     wk = _lp.work(n, n, ints[8], ints[9])
@@ -189,13 +201,10 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 nsub = int(np.ceil(dt / sub_dt))
             h = dt / nsub
             for _k in range(nsub):
-                {step}
+{step}
                 {noise}
                 _pf.chol_psd(Qf, W2)
-                for i in range(npart):
-                    xi = _f(X[i], u, w0, h, mp)
-                    _pf.randn(rng, z)
-                    _pf.add_noise(xi, W2, z, X[i])
+{fprop}
                 _pf.moments(X, logw, xm, Pm)
             t_last[0] = t
         s = ev_s[e]
@@ -208,6 +217,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                         u[j] = ev_y[e, c]
             else:
                 m = mlen[s]
+                kid, li, lp = ints[11 + 3 * s], ints[12 + 3 * s], ints[13 + 3 * s]
 {dispatch}
                 _pf.gauss_loglik(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], lik, tmp)
                 nis = _pf.nis(Yh[:, :m], logw, ev_y[e, :m], R[s, :m, :m])
@@ -234,7 +244,6 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     return -1, 0
 '''
 
-PF_BRANCH = '''                {kw} s == {s}:
+PF_BRANCH = '''                {kw} kid == {k}:
                     for i in range(npart):
-                        _la.copy1(Yh[i], _h{s}(X[i], sidx[{s}, :ints[10 + 2 * {s}]],
-                                              sp[{s}, :ints[11 + 2 * {s}]]))'''
+                        _la.copy1(Yh[i], _h{k}(X[i], sidx[s, :li], sp[s, :lp]))'''

@@ -61,48 +61,99 @@ def _ref(fn: Callable[..., object]) -> tuple[str, str]:
     return py.__module__, py.__name__
 
 
-def source(kind: str, motion_kernels: Sequence[Callable[..., object]],
-           sensors: Sequence[tuple[Callable[..., object], Callable[..., object], int, int, int]
-                             | None],
-           nw: int, mmax: int, route: int, qmeth: int) -> str:
-    """Text of the generated module.
+MotionSet = tuple[Callable[..., object], Callable[..., object], Callable[..., object],
+                  Callable[..., object]]
+SensorSet = tuple[Callable[..., object], Callable[..., object]]
 
-    ``motion_kernels`` = (f, jac, A, Bw); ``sensors[s]`` = (h, H, len(idx), len(p), m) for a
-    measurement binding s (or the virtual norm sensor), None for an input binding; ``route``
-    1 = discretised linearisation; ``qmeth`` as ``process.METHODS``.
+_FPROP = {
+    "ekf": ("xn = _f{k}(x, u, w0, h, mp)", "xn = np.zeros(1)", 16),
+    "ukf": ("for i in range(ns):\n{ind}        _la.copy1(chin[i], _f{k}(chi[i], u, w0, h, mp))",
+            "pass", 20),
+    "pf": ("for i in range(npart):\n{ind}        _pf.randn(rng, z)\n"
+           "{ind}        _pf.add_noise(_f{k}(X[i], u, w0, h, mp), W2, z, X[i])", "pass", 16),
+}
+
+
+def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]) -> str:
+    """Text of the generated module for filter ``kind`` over a set of models and sensors.
+
+    ``motions[k]`` = (f, jac, A, Bw) of motion slot k (runtime id ``mid``), ``sensors[k]`` =
+    (h, H) of sensor slot k (the runner maps each binding to its slot).
     """
     T = _templates
-    imports = []
-    for alias, fn in zip(("_f", "_jac", "_A", "_Bw"), motion_kernels, strict=True):
-        mod, name = _ref(fn)
-        imports.append(f"from {mod} import {name} as {alias}")
-    if route == 1:
-        imports.append("from fusecli.models.sampling import zoh_nb as _zoh")
-    xs = "xm" if kind == "pf" else "x"
-    step = (T.STEP_DISC if route == 1 else T.STEP_LIN).format(x=xs)
-    noise = (T.NOISE_VL if qmeth == 2 else T.NOISE_OTHER).format(x=xs, qmeth=qmeth)
-    branches = []
-    for s, sen in enumerate(sensors):
-        if sen is None:
-            continue
-        h, H = sen[0], sen[1]
-        for alias, fn in ((f"_h{s}", h), (f"_H{s}", H)):
+    imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
+    for k, kern in enumerate(motions):
+        for alias, fn in zip(("_f", "_jac", "_A", "_Bw"), kern, strict=True):
+            mod, name = _ref(fn)
+            imports.append(f"from {mod} import {name} as {alias}{k}")
+    for k, (h, H) in enumerate(sensors):
+        for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}")
-        tpl = {"ekf": T.EKF_BRANCH, "ukf": T.SIGMA_BRANCH, "pf": T.PF_BRANCH}[kind]
-        branches.append(tpl.format(kw="elif" if branches else "if", s=s))
+    body, other, width = _FPROP[kind]
+    ind = " " * width
+    xs = "xm" if kind == "pf" else "x"
+    step_ind = " " * (20 if kind == "ukf" else 16)
+    fprop = "\n".join(T.F_BRANCH.format(ind=ind, kw="elif" if k else "if", k=k,
+                                         body=body.format(k=k, ind=ind))
+                       for k in range(len(motions)))
+    fprop += f"\n{ind}else:\n{ind}    {other}"
+    step = "\n".join(T.MOTION_BRANCH.format(ind=step_ind, kw="elif" if k else "if", k=k, x=xs)
+                      for k in range(len(motions)))
+    step += "\n" + T.MOTION_ELSE.format(ind=step_ind)
+    tpl = {"ekf": T.EKF_BRANCH, "ukf": T.SIGMA_BRANCH, "pf": T.PF_BRANCH}[kind]
+    branches = [tpl.format(kw="elif" if k else "if", k=k) for k in range(len(sensors))]
     if kind == "ekf":
         branches.append(T.EKF_ELSE if branches else T.EKF_ELSE.replace("else:", "if True:"))
     dispatch = "\n".join(branches) if branches else "                pass"
     text = T.HEADER.format(deps=_deps(), imports="\n".join(imports))
     if kind == "pf":
-        text += T.PF.format(step=step, noise=noise, dispatch=dispatch)
+        text += T.PF.format(step=step, noise=T.NOISE, dispatch=dispatch, fprop=fprop)
     else:
-        pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(step=step,
-                                                                           noise=noise)
+        pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
+            step=step, noise=T.NOISE, fprop=fprop)
         upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
         text += T.KF.replace("{predict}", pred).replace("{update}", upd)
     return text
+
+
+_scope: str = "combination"
+
+
+def set_scope(scope: str) -> None:
+    """``combination`` (default): one module per model and sensor set; ``registry``: one
+    module per filter type covering every registry model and sensor (compiled once, then
+    any combination starts without compiling — used by the tests)."""
+    global _scope
+    if scope not in ("combination", "registry"):
+        raise ValueError(f"unknown kernel scope {scope!r}")
+    _scope = scope
+
+
+def _key(fn: Callable[..., object]) -> tuple[str, str]:
+    return _ref(fn)
+
+
+def slots(motion: MotionSet, sensors: Sequence[SensorSet]
+          ) -> tuple[list[MotionSet], list[SensorSet]]:
+    """The motion and sensor kernel sets of the module to use (sorted, deduplicated)."""
+    ms = {tuple(_key(f) for f in motion): motion}
+    ss = {tuple(_key(f) for f in s): s for s in sensors}
+    if _scope == "registry" or os.environ.get("FUSE_KERNEL_SCOPE") == "registry":
+        from fusecli.models.registry import MODELS
+
+        for spec in MODELS.values():
+            try:
+                inst = spec.default()
+            except Exception:  # a model that needs params is simply skipped
+                continue
+            k = inst.kernels
+            if spec.kind == "motion":
+                ms.setdefault(tuple(_key(f) for f in (k.f, k.jac, k.A, k.Bw)),
+                              (k.f, k.jac, k.A, k.Bw))
+            else:
+                ss.setdefault(tuple(_key(f) for f in (k.h, k.H)), (k.h, k.H))
+    return [ms[k] for k in sorted(ms)], [ss[k] for k in sorted(ss)]
 
 
 def load(text: str) -> ModuleType:

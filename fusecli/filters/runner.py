@@ -256,21 +256,31 @@ def run_filter(
     sidx = np.zeros((len(sensors), li), dtype=np.int64)
     sp = np.zeros((len(sensors), lp))
     R = np.zeros((len(sensors), mmax, mmax))
-    sens_desc: list[tuple[object, object, int, int, int] | None] = []
+    sens_kern = []
     for k, s in enumerate(sensors):
         if s is None:
-            sens_desc.append(None)
             continue
         sidx[k, : len(s.idx)] = s.idx
         sp[k, : len(s.p)] = s.p
         m = int(mlen[k])
         R[k, :m, :m] = s.R
-        sens_desc.append((s.kernels.h, s.kernels.H, len(s.idx), len(s.p), m))
+        sens_kern.append((s.kernels.h, s.kernels.H))
     mk = motion.kernels
+    mkern = (mk.f, mk.jac, mk.A, mk.Bw)
+    mslots, sslots = codegen.slots(mkern, sens_kern)
+    mod = codegen.load(codegen.source(kind, mslots, sslots))
+    mid = [codegen._key(f) for f in mkern]
+    mid = [[codegen._key(f) for f in ms] for ms in mslots].index(mid)
+    skeys = [[codegen._key(f) for f in ss] for ss in sslots]
+    sens_ints: list[int] = []
+    for s in sensors:
+        if s is None:
+            sens_ints += [-1, 0, 0]
+        else:
+            sens_ints += [skeys.index([codegen._key(s.kernels.h), codegen._key(s.kernels.H)]),
+                          len(s.idx), len(s.p)]
     route = 1 if motion.params.route == "discretized_linearization" else 0
     qmeth = METHODS[motion.params.noise_discretization]
-    mod = codegen.load(codegen.source(kind, (mk.f, mk.jac, mk.A, mk.Bw), sens_desc, nw, mmax,
-                                      route, qmeth))
 
     # ---------------------------------------------------------------- state
     if state is not None:
@@ -291,9 +301,7 @@ def run_filter(
     full = spec.covariance == "full"
     ints = np.array([qmeth, route, qs, qn,
                      len(sensors) - 1 if virtual is not None else -1, int(full), int(smooth),
-                     _resampling_code(spec), nw, mmax]
-                    + [v for s in sensors for v in ((len(s.idx), len(s.p)) if s else (0, 0))],
-                    dtype=np.int64)
+                     _resampling_code(spec), nw, mmax, mid, *sens_ints], dtype=np.int64)
     alpha, beta, kappa = spec.ukf.effective()
     flts = np.array([spec.max_dt, spec.sub_dt or spec.max_dt, spec.pf.ess_threshold,
                      alpha, beta, kappa])
