@@ -35,7 +35,6 @@ Reported interval bounds are the first and last window centre that passed the te
 from __future__ import annotations
 
 import dataclasses
-
 from dataclasses import dataclass, field
 
 import numpy as np
