@@ -15,22 +15,25 @@ entity                                      content
 ``world``                                   static ``ViewCoordinates.RIGHT_HAND_Z_UP`` (ENU)
 ``world/path``                              static ``LineStrips3D`` of ``position`` (the
                                             origin when there is only attitude)
-``world/body``                              ``Transform3D`` (quaternion body-to-world,
-                                            translation = position or 0) over time, static
-                                            ``TransformAxes3D``: the body axes x red, y green,
+``world/body``                              ``Transform3D`` over time: quaternion (body-to-
+                                            world, sent as x y z w) and translation =
+                                            position (none with attitude only); static
+                                            ``TransformAxes3D``: body axes x red, y green,
                                             z blue
 ``world/gnss``                              static ``Points3D`` of ``gnss_enu``
 ``world/truth/path``                        static ``LineStrips3D`` of a 3-column truth
                                             ``position``
 ``signals/raw/<stream>``                    ``Scalars`` (N, k) of each raw stream, series
-``signals/calibrated/<stream>``             names ``"<component> [<unit>]"``
+``signals/calibrated/<stream>``             names ``"<raw|calibrated> <component> [<unit>]"``
 ``estimate/state/<group>``                  ``Scalars`` of the state columns grouped by name
                                             (``qw qx qy qz`` → ``quaternion``, ``px py pz`` →
                                             ``position``, ``bgyro_x…`` → ``bias_gyro`` …);
-                                            ungrouped states each get their own entity
-``estimate/std/<group>``                    the matching standard deviations
+                                            a lone state keeps its name; a group equal to a
+                                            ``biases`` mean is left to ``estimate/bias``
+``estimate/std``                            σ of all states (one entity: per-row overhead)
 ``estimate/filtered/<group>``               the forward filter when ``x`` is smoothed
-``estimate/bias/<name>/mean|upper|lower``   bias mean and mean ± σ (``biases[name]``)
+``estimate/bias/<name>``                    series ``x y z``, ``x+σ …``, ``x−σ …`` of
+                                            ``biases[name]`` (mean bold, band faint)
 ``innovations/<sensor>/nis``                NIS per update attempt
 ``innovations/<sensor>/gate``               the χ² gate as a two-point line (if gating)
 ``innovations/<sensor>/rejected``           ``SeriesPoints``: NIS of the rejected updates
