@@ -93,11 +93,11 @@ class VehicleCtParams(MotionParams):
         None, "process-noise PSDs (w_a, w_alpha, w_bgz, w_kl, w_kr), one value or five; "
         "empty (default): the squares of the four densities below", unit="[w]²·s")
     accel_noise: float = param(
-        1.0, "longitudinal acceleration noise density on v̇", unit="m/s²/√Hz")
+        0.5, "longitudinal acceleration noise density on v̇", unit="m/s²/√Hz")
     yaw_accel_noise: float = param(
-        0.3, "yaw acceleration noise density on ω̇", unit="rad/s²/√Hz")
+        0.1, "yaw acceleration noise density on ω̇", unit="rad/s²/√Hz")
     gyro_bias_rw: float = param(
-        1e-4, "gyro z bias random walk", unit="rad/s/√s")
+        1e-5, "gyro z bias random walk", unit="rad/s/√s")
     scale_rw: float = param(
         1e-5, "random walk of the wheel-radius scale factors kl, kr", unit="1/√s")
 

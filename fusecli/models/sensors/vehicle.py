@@ -79,7 +79,7 @@ class RearWheelSpeedsParams(SensorParams):
     """Parameters of ``rear_wheel_speeds``."""
 
     std: float | tuple[float, ...] = param(
-        0.1, "noise std of each wheel's angular speed (rl, rr), one value or two",
+        0.05, "noise std of each wheel's angular speed (rl, rr), one value or two",
         unit="rad/s")
     track: float = param(1.62, "rear track width B", unit="m")
     nominal_radius: float = param(0.31, "nominal rear wheel radius r₀ (true = r₀·k)", unit="m")
