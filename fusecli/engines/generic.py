@@ -111,6 +111,19 @@ def _sensor(name: str, sc: SensorConfig, motion: MotionModel) -> SensorModel:
     return sensor.bind(motion.state_names)
 
 
+def _initial_attitude(log: SensorLog, window_s: float = 0.05) -> np.ndarray:
+    """Body-to-world quaternion from the first accelerometer (and magnetometer) samples."""
+    from fusecli.filters.attitude import initial_quaternion
+
+    acc = log["acc"]
+    a = acc.values[acc.t_ns <= acc.t_ns[0] + int(window_s * 1e9)].mean(axis=0)
+    m = None
+    if "mag" in log:
+        mag = log["mag"]
+        m = mag.values[mag.t_ns <= mag.t_ns[0] + int(window_s * 1e9)].mean(axis=0)
+    return initial_quaternion(a, m)
+
+
 def _initial(cfg: Config, motion: MotionModel, log: SensorLog,
              streams: dict[str, Stream]) -> tuple[np.ndarray, np.ndarray]:
     init = cfg.filter.init
@@ -128,6 +141,12 @@ def _initial(cfg: Config, motion: MotionModel, log: SensorLog,
                         x0[names.index(p)] = s.values[0, j]
                     break
             break
+    qs0 = motion.quaternion_slice
+    if qs0 is not None and "acc" in log:
+        x0[qs0] = _initial_attitude(log)
+    if "omega_x" in names and "gyr" in log:
+        j = names.index("omega_x")
+        x0[j:j + 3] = log["gyr"].values[0]
     for key, value in dict(init.get("x0") or {}).items():
         if key not in names:
             near = difflib.get_close_matches(str(key), names, n=1)
