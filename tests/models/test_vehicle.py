@@ -116,6 +116,7 @@ def test_rear_wheel_speeds_geometry_and_virtual_round_trip() -> None:
     assert list(sp.idx) == [2, 4, -1, -1]
     np.testing.assert_allclose(sp.h(x[:5]), [(v - 0.75 * om) / 0.3, (v + 0.75 * om) / 0.3])
     np.testing.assert_allclose(sp.H(x[:5]), fd_jac(sp.h, x[:5]), rtol=1e-7, atol=1e-7)
+    assert "kl, kr (1 if absent)" in create_model("rear_wheel_speeds").describe()
     with pytest.raises(ModelError, match="nominal_radius"):
         create_model("rear_wheel_speeds", {"nominal_radius": 0.0})
     with pytest.raises(ModelError, match="v"):

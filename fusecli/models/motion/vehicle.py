@@ -91,7 +91,7 @@ class VehicleCtParams(MotionParams):
 
     noise: float | tuple[float, ...] | None = param(
         None, "process-noise PSDs (w_a, w_alpha, w_bgz, w_kl, w_kr), one value or five; "
-        "empty (default): the squares of the four densities below", unit="[w]²·s")
+        "unset (default): the squares of the four densities below", unit="[w]²·s")
     accel_noise: float = param(
         0.5, "longitudinal acceleration noise density on v̇", unit="m/s²/√Hz")
     yaw_accel_noise: float = param(

@@ -98,6 +98,11 @@ class RearWheelSpeeds(SensorModel):
     the mirror for rr, with +B/2). Assumes a rigid car without lateral slip at the rear axle
     and rear wheels rolling without longitudinal slip (undriven, no hard braking).
 
+    The default std 0.05 rad/s covers the teeth-counting error at 50 Hz and 48 teeth
+    (dominated by the ~13 ms averaging lag times the wheel acceleration, ≈ 0.03 rad/s above
+    3 m/s in ``fuse simulate car``); below ~2 m/s, where intervals without a tooth are held
+    or read 0, errors reach tenths of rad/s — raise std or gate there.
+
     Why raw wheel speeds rather than the virtual sensors ``v_x = r₀(k_r ω_rr + k_l ω_rl)/2``
     and ``ψ̇ = r₀(k_r ω_rr − k_l ω_rl)/B``: both virtual values are made of the same two
     readings and the same two radii, so their errors are correlated — a radius error
@@ -105,10 +110,12 @@ class RearWheelSpeeds(SensorModel):
     (state-dependent, not white), and with unequal wheel noise their measurement noise is
     correlated too (``cov = r₀²(k_r²σ_rr² − k_l²σ_rl²)/(2B)``). Fed as two independent
     measurements with fixed radii that correlation is ignored and the radii cannot be
-    estimated without putting the measured ω into h. Measured raw, each wheel has its own
-    independent teeth-counting noise, the radii enter h as states, and the filter sees the
-    exact coupling — this is what makes ``kl``, ``kr`` observable (common scale against
-    GNSS distance, difference against the gyro's yaw rate).
+    estimated without putting the measured ω into h. Measured raw, each wheel's noise is its
+    own teeth-counting error, the radii enter h as states, and the filter sees the exact
+    coupling — this is what makes ``kl``, ``kr`` observable (common scale against GNSS
+    distance, difference against the gyro's yaw rate). Caveat: the averaging-lag part of the
+    error is common to both wheels when they accelerate together (correlation ≈ 0.99 in the
+    simulator), so it mostly enters v, not the yaw rate; it is treated as white here.
     """
 
     name = "rear_wheel_speeds"
@@ -130,6 +137,10 @@ class RearWheelSpeeds(SensorModel):
 
     def _param_vector(self) -> Array:
         return np.array([self.params.track, self.params.nominal_radius], dtype=np.float64)
+
+    def describe(self) -> str:
+        """As the base, but absent scale factors count as 1, not 0."""
+        return super().describe().replace("kl, kr (0 if absent)", "kl, kr (1 if absent)")
 
 
 @dataclasses.dataclass(frozen=True)
