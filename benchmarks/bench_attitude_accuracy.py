@@ -214,6 +214,111 @@ def xio() -> None:
     print(f"fuse final gyro bias [deg/s]: {np.round(np.degrees(r.bias[-1]), 3)}")
 
 
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+def _max_correction_deg(t_ns: np.ndarray, q: np.ndarray, gyr: np.ndarray,
+                        bias: np.ndarray) -> float:
+    """Largest per-sample jump [deg] of q beyond what the bias-corrected gyro explains."""
+    dt = np.diff(t_ns) * 1e-9
+    a = q[:-1] * np.array([1.0, -1.0, -1.0, -1.0])
+    b = q[1:]
+    w = a[:, 0] * b[:, 0] - a[:, 1] * b[:, 1] - a[:, 2] * b[:, 2] - a[:, 3] * b[:, 3]
+    step = 2.0 * np.arccos(np.clip(np.abs(w), 0.0, 1.0))
+    pred = np.linalg.norm(gyr[1:] - bias[1:], axis=1) * dt
+    return float(np.degrees(np.max(np.abs(step - pred))))
+
+
+def real_logs() -> None:
+    """fuse (RTS, 9-D and 6-D) vs VQF offline on the shared real logs: differences, rejections."""
+    try:
+        import vqf
+    except ImportError:
+        print("vqf not installed: real-log comparison skipped")
+        return
+    from fusecli.calibration.ellipsoid import fit_ellipsoid
+    from fusecli.io import read_log
+
+    logs: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None,
+                     np.ndarray | None, np.ndarray | None]] = []
+    if XIO.is_file():
+        d = np.genfromtxt(XIO, delimiter=",", skip_header=1)
+        t_ns = np.round(d[:, 0] * 1e9).astype(np.int64)
+        keep = np.concatenate([[True], np.diff(t_ns) > 0])
+        d, t_ns = d[keep], t_ns[keep]
+        logs.append(("xio sensor_data", t_ns, np.radians(d[:, 1:4]), d[:, 4:7] * 9.81, t_ns,
+                     d[:, 7:10], None))
+    for f in sorted((SHARED / "sfapp").glob("*.txt")):
+        lg = read_log([f])
+        logs.append((f"sfapp {f.stem}", lg["gyr"].t_ns, lg["gyr"].values,
+                     hold_at(lg["acc"].t_ns, lg["acc"].values, lg["gyr"].t_ns),
+                     lg["mag"].t_ns, lg["mag"].values, hold_at(lg["ori"].t_ns, lg["ori"].values,
+                                                               lg["gyr"].t_ns)))
+    sph = SHARED / "mag_sphere" / "full_sphere"
+    cfg = Path(__file__).resolve().parents[1] / "configs" / "inputs" / "mag_sphere.yaml"
+    if sph.is_dir():
+        lg = read_log([sph], cfg)
+        fit = fit_ellipsoid(lg["mag"].values)
+        mag = fit.apply(lg["mag"].values)
+        logs.append(("mag_sphere full_sphere (ellipsoid-calibrated mag)", lg["gyr"].t_ns,
+                     lg["gyr"].values, lg["acc"].values, lg["mag"].t_ns, mag, None))
+    gait = SHARED / "gait_ngimu" / "short_walk.csv"
+    if gait.is_file():
+        d = np.genfromtxt(gait, delimiter=",", skip_header=1)
+        t_ns = np.round(d[:, 0] * 1e9).astype(np.int64)
+        keep = np.concatenate([[True], np.diff(t_ns) > 0])
+        d, t_ns = d[keep], t_ns[keep]
+        logs.append(("gait_ngimu short_walk (6-D)", t_ns, np.radians(d[:, 1:4]), d[:, 4:7] * 9.81,
+                     None, None, None))
+    husky = SHARED / "husky_mcap" / "test1_husky_ros2mcap.mcap"
+    if husky.is_file():
+        lg = read_log([husky])
+        logs.append(("husky imu (6-D)", lg["gyr"].t_ns, lg["gyr"].values, lg["acc"].values, None,
+                     None, lg["ori"].values))
+    print("\nreal logs: fuse RTS vs VQF offline (same data; VQF gets every stream held at the gyro "
+          "stamps and the mean rate) — RMS differences [deg] after 3 s; * = constant heading "
+          "offset removed; jump = largest per-sample correction of the fuse smoother")
+    print(f"{'log':48s} {'tot':>6s} {'head':>6s} {'head*':>6s} {'incl':>6s} {'6D incl':>7s} "
+          f"{'acc rej':>7s} {'mag rej':>7s} {'jump':>5s} {'vs own ori incl/tot*':>21s}")
+    for name, tg, g, a, tm, m, ori in logs:
+        g = np.ascontiguousarray(g, dtype=float)
+        a = np.ascontiguousarray(a, dtype=float)
+        ts = float((tg[-1] - tg[0]) * 1e-9 / (tg.size - 1))  # mean step (bursty stamps)
+        sel = ((tg - tg[0]) * 1e-9) > 3.0
+        r6 = run_attitude(tg, g, tg, a, params=AttitudeParams(use_mag=False), smoother=True)
+        mh = hold_at(tm, m, tg) if m is not None else None
+        off = vqf.offlineVQF(g, a, mh, ts)
+        _, _, inc6 = quat_error_angles(r6.q_smooth[sel], off["quat6D"][sel])
+        cells = ["", "", "", ""]
+        rej_m = ""
+        q_best = r6.q_smooth
+        bias = r6.bias_smooth
+        if m is not None:
+            r9 = run_attitude(tg, g, tg, a, tm, m, smoother=True)
+            q9, q9v = r9.q_smooth, off["quat9D"]
+            tot, hd, inc = quat_error_angles(q9[sel], q9v[sel])
+            qh = remove_heading(q9, heading_offset(q9, q9v, sel))
+            _, hd2, _ = quat_error_angles(qh[sel], q9v[sel])
+            cells = [f"{rms_deg(tot):6.2f}", f"{rms_deg(hd):6.2f}", f"{rms_deg(hd2):6.2f}",
+                     f"{rms_deg(inc):6.2f}"]
+            rej_m = f"{r9.mag_rejected.mean():7.1%}"
+            rej_a = r9.acc_rejected.mean()
+            q_best, bias = q9, r9.bias_smooth
+        else:
+            rej_a = r6.acc_rejected.mean()
+        jump = _max_correction_deg(tg, q_best, g, bias)
+        own = ""
+        if ori is not None:
+            o = ori / np.linalg.norm(ori, axis=1, keepdims=True)
+            _, _, inc_o = quat_error_angles(q_best[sel], o[sel])
+            qh = remove_heading(q_best, heading_offset(q_best, o, sel))
+            tot_o, _, _ = quat_error_angles(qh[sel], o[sel])
+            _, _, inc_v = quat_error_angles(off["quat6D"][sel], o[sel])
+            own = f"{rms_deg(inc_o):5.2f}/{rms_deg(tot_o):5.2f} (VQF {rms_deg(inc_v):5.2f})"
+        print(f"{name[:48]:48s} {cells[0]:>6s} {cells[1]:>6s} {cells[2]:>6s} {cells[3]:>6s} "
+              f"{rms_deg(inc6):7.2f} {rej_a:7.1%} {rej_m:>7s} {jump:5.2f} {own:>21s}")
+
+
 def main() -> None:
     """Run the simulation table and the x-io comparison."""
     ap = argparse.ArgumentParser(description=__doc__)
@@ -222,12 +327,17 @@ def main() -> None:
     ap.add_argument("--suite-seeds", type=int, default=3)
     ap.add_argument("--suite-seconds", type=float, default=90.0)
     ap.add_argument("--only-suite", action="store_true")
+    ap.add_argument("--only-real", action="store_true", help="only the real-log comparison")
     args = ap.parse_args()
+    if args.only_real:
+        real_logs()
+        return
     if not args.only_suite:
         simulations(args.seeds, args.seconds)
     suite(args.suite_seeds, args.suite_seconds)
     if not args.only_suite:
         xio()
+        real_logs()
 
 
 if __name__ == "__main__":

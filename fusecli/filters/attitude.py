@@ -23,7 +23,10 @@ Time update (gyro ω_m at t_k covers the interval (t_{k-1}, t_k], zero-order hol
 ``q ← q ⊗ Exp((ω_m − b) dt)`` with ``Exp(v) = (cos(|v|/2), sin(|v|/2) v/|v|)`` (Taylor form for
 |v| < 1e-4), renormalised. Error dynamics ``δθ̇ = −R(q) (δb + n_g)``, ``δḃ = n_b`` give
 
-    Φ = [[I, G], [0, I]],  G = −R(q_k) dt,   Q = diag(σ_g² dt I, σ_b² dt I)
+    Φ = [[I, G], [0, I]],  G = −R(q_k) dt,   Q = diag((σ_g² + c_s² |ω − b|²) dt I, σ_b² dt I)
+
+(``c_s = gyro_scale_noise``: rate-dependent process noise for scale-factor / misalignment
+errors of a phone gyro, which grow with the rotation rate.)
 
 (the O(σ_b² dt²) cross terms are below 1e-12 at IMU rates and left out). P is propagated by
 3×3 blocks: ``A' = A + G Cᵀ + C Gᵀ + G B Gᵀ + σ_g² dt I``, ``C' = C + G B``, ``B' = B + σ_b² dt I``.
@@ -38,13 +41,34 @@ only); ``r_z`` (the norm error) carries no first-order attitude information and 
 gate. Noise ``σ² = acc_noise² + (acc_norm_gain (|y| − g))² + (acc_gyro_gain |ω − b|)²`` (adaptive:
 linear acceleration shows as a norm error and comes with rotation).
 
+Rest (zero-rate pseudo-measurement, VQF-like)
+---------------------------------------------
+First-order low-pass filters (``rest_filter_tau``) of gyro and accelerometer; a gyro sample is a
+rest candidate when ``|ω − ω_lp| < th_g``, ``|ω_lp − b| < th_g`` and ``|a − a_lp| < th_a``.
+After ``rest_min_s`` of candidates the mean ω̄ of ``rest_decimation`` gyro samples is a
+measurement of the bias: ``ω̄ − b = δb + v``, ``v ~ N(0, rest_gyro_noise² / n)`` per axis
+(three scalar Joseph updates on the bias rows; attitude corrections follow from P's coupling).
+
 Magnetometer (heading only)
 ---------------------------
-The field reference ``m_ref = (0, h, v)`` (horizontal norm along +y, vertical component) is taken
-at initialisation. Gate: the full 3-D world residual ``R(q) y_mag − m_ref ≈ [m_ref]× δθ + n``
-(tests norm, dip and heading together, 3 dof). Update, when accepted: the scalar heading residual
-``r = π/2 − atan2(m_w,y, m_w,x)`` (wrapped, m_w = R(q) y_mag), linearised
-``r ≈ δθ_z − m_z (m_x δθ_x + m_y δθ_y) / h²`` with noise ``mag_noise² / h² + mag_heading_noise²``.
+The field reference ``m_ref = (h u, v)`` (horizontal norm h along the unit direction u, vertical
+component v) is taken at initialisation with u = (0, 1) (the field at start defines north).
+Samples identical to the previous one (a slower magnetometer held at the gyro rate) are skipped
+(``mag_skip_repeats``). Gates: the full 3-D world residual ``R(q) y_mag − m_ref ≈ [m_ref]× δθ +
+n``, NIS with ``S = [m_ref]× A [m_ref]×ᵀ + mag_noise² I`` (3 dof; during a rejection run A is
+scaled down to the trace it had at the start of the run, so the growing heading uncertainty does
+not open the gate), plus VQF-like norm and dip tests against the reference
+(``||m| − |m_ref|| > mag_norm_th |m_ref|``, ``|dip − dip_ref| > mag_dip_th``). Update, when
+accepted: the scalar heading residual ``r = atan2(u × m_w, u · m_w)`` in the horizontal plane
+(= atan2(m_w,x, m_w,y) for u = (0, 1); m_w = R(q) y_mag), linearised
+``r ≈ δθ_z − m_z (m_x δθ_x + m_y δθ_y) / h²`` with noise
+``σ_m² / h² + mag_heading_noise²``, ``σ_m² = mag_noise² + (mag_gyro_gain |ω − b| |m|)²`` (latency
+and held samples make the field lag by ~|ω| τ; this part weights the update but is left out of
+the gate). A field rejected for ``mag_max_reject_s`` (or, with ``mag_new_s`` > 0, a candidate —
+the low-passed rejected field — stable within ``mag_candidate_tol`` for ``mag_new_s``) becomes
+the new reference; with ``mag_new_keep_heading`` its direction u is the one seen with the
+current attitude, so re-referencing never makes the heading jump (moving to another spot of an
+office changes the field but not the true heading).
 With ``mag_tilt_lock`` (default) the gain rows of δθ_x, δθ_y are set to zero, so a magnetic
 error can never tilt the inclination; the Joseph form keeps P exact for this sub-optimal gain.
 Heading-only was chosen over a full 3-D update because indoor fields are disturbed mostly in
@@ -56,7 +80,13 @@ H0: innovation ~ N(0, S); the NIS ``rᵀ S⁻¹ r`` ~ χ²(m). Reject when NIS >
 configured false-alarm rate α (``acc_gate_alpha``, ``mag_gate_alpha``; 0 disables the gate).
 Rejected updates are counted and flagged per sample. After rejecting continuously for
 ``acc_max_reject_s`` (``mag_max_reject_s``) the update is accepted again (for the magnetometer
-the new field is taken as the reference), so the filter cannot lock itself out.
+the new field is taken as the reference, see above), so the filter cannot lock itself out.
+
+Defaults were tuned on :func:`fusecli.simulate.imu_realistic.simulate_trial` (BROAD-like trials
+of a phone-grade IMU with scale/misalignment errors, warm-up bias drift, translations, tapping,
+vibration and magnetic disturbances; seeds 100–101) and checked on other seeds and real logs;
+``acc_noise`` = 2 m/s² stands for the time-correlated linear acceleration a white-noise model
+cannot represent.
 
 Covariance update: Joseph form ``P = (I − K H) P (I − K H)ᵀ + K R Kᵀ``, symmetrised, after
 which the error state is injected (``q ← Exp(K r)_θ ⊗ q``, ``b ← b + (K r)_b``; the reset Jacobian
@@ -133,6 +163,7 @@ class AttitudeParams:
     rest_th_acc: float = 0.5  # rest: |a − a_lp| below [m/s²]
     rest_min_s: float = 1.5  # rest confirmed after [s]
     rest_filter_tau: float = 0.5  # time constant of the rest low-pass filters [s]
+    rest_decimation: int = 8  # zero-rate update from the mean of this many rest samples
     mag_new_s: float = 0.0  # a rejected field stable this long becomes the reference [s] (0: off)
     mag_new_keep_heading: bool = True  # a new field reference keeps the current heading
     mag_candidate_tol: float = 0.05  # candidate stable while |m_w − c| < tol |c| + 3σ [-]
@@ -208,7 +239,8 @@ def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     co[ak.CO_MAG_KEEP_HEADING] = 1.0 if p.mag_new_keep_heading else 0.0
     co[ak.CO_MAG_CAND_TOL] = p.mag_candidate_tol
     co[ak.CO_MAG_NORM_TH] = p.mag_norm_th
-    co[ak.CO_MAG_DIP_TH] = p.mag_dip_th
+    co[ak.CO_MAG_DIP_TH] = math.cos(p.mag_dip_th) if p.mag_dip_th > 0 else -2.0
+    co[ak.CO_REST_DECIM] = float(max(1, p.rest_decimation))
     return co
 
 

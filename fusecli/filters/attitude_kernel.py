@@ -38,7 +38,8 @@ ST_MUX = 60  # horizontal unit direction of the field reference (world), x
 ST_MUY = 61  # ... y (initially (0, 1): the field at start defines north)
 ST_MC = 62  # 3: candidate new field (world frame) while the reference is rejected
 ST_MREJ_A = 65  # trace of the attitude covariance when the current rejection run started
-ST_LEN = 66
+ST_RSUM = 66  # 3: sum of the gyro samples at rest not yet used; count at ST_RSUM + 3
+ST_LEN = 70
 
 IST_T = 0
 IST_ACC_REJ_START = 1
@@ -84,8 +85,9 @@ CO_MAG_NEW_T = 23  # [ns] a rejected field stable this long becomes the referenc
 CO_MAG_KEEP_HEADING = 24  # 1: a new reference keeps the current heading (no jump)
 CO_MAG_CAND_TOL = 25  # [-] candidate stable while |m_w - c| < tol |c| (+ 3 sigma)
 CO_MAG_NORM_TH = 26  # [-] reject when ||m| - |m_ref|| > th |m_ref| (<=0: off)
-CO_MAG_DIP_TH = 27  # [rad] reject when |dip - dip_ref| > th (<=0: off)
-CO_LEN = 28
+CO_MAG_DIP_TH = 27  # cos of the dip threshold: reject when cos(dip - dip_ref) < this (<=-1 off)
+CO_REST_DECIM = 28  # zero-rate update with the mean of this many rest samples
+CO_LEN = 30
 
 # ---- work array layout ---------------------------------------------------------------------
 W_R = 0  # 9: rotation matrix body->world
@@ -412,14 +414,26 @@ def rest_step(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t:
         if ist[IST_REST_START] < 0:
             ist[IST_REST_START] = t
         elif t - ist[IST_REST_START] >= co[CO_REST_MIN_T]:
-            var = co[CO_REST_VAR]
-            bias_update(st, W, 0, w0 - st[ST_B], var)
-            bias_update(st, W, 1, w1 - st[ST_B + 1], var)
-            bias_update(st, W, 2, w2 - st[ST_B + 2], var)
-            inject(st, W)
-            ist[IST_N_REST] += 1
+            st[ST_RSUM] += w0
+            st[ST_RSUM + 1] += w1
+            st[ST_RSUM + 2] += w2
+            st[ST_RSUM + 3] += 1.0
+            nk = st[ST_RSUM + 3]
+            if nk >= co[CO_REST_DECIM]:
+                # the mean of nk samples: one update with var / nk (same information, cheaper)
+                inv = 1.0 / nk
+                var = co[CO_REST_VAR] * inv
+                bias_update(st, W, 0, st[ST_RSUM] * inv - st[ST_B], var)
+                bias_update(st, W, 1, st[ST_RSUM + 1] * inv - st[ST_B + 1], var)
+                bias_update(st, W, 2, st[ST_RSUM + 2] * inv - st[ST_B + 2], var)
+                inject(st, W)
+                ist[IST_N_REST] += 1
+                for k in range(4):
+                    st[ST_RSUM + k] = 0.0
     else:
         ist[IST_REST_START] = -1
+        for k in range(4):
+            st[ST_RSUM + k] = 0.0
 
 
 @njit(cache=True, fastmath=False, inline="always")
@@ -560,9 +574,13 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
             nref = math.sqrt(mh * mh + rz * rz)
             if abs(math.sqrt(h2 + vz * vz) - nref) > nth * nref:
                 bad = True
-        dth = co[CO_MAG_DIP_TH]
-        if dth > 0.0 and abs(math.atan2(vz, h) - math.atan2(rz, mh)) > dth:
-            bad = True
+        cth = co[CO_MAG_DIP_TH]
+        if cth > -1.0:
+            # angle between (h, vz) and (mh, rz) in the vertical plane: the dip difference
+            den = (h2 + vz * vz) * (mh * mh + rz * rz)
+            dot = h * mh + vz * rz
+            if dot < 0.0 or dot * dot < cth * cth * den:
+                bad = True
         if bad:
             start = ist[IST_MAG_REJ_START]
             if start < 0:
