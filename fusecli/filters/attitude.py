@@ -43,8 +43,9 @@ linear acceleration shows as a norm error and comes with rotation).
 
 Rest (zero-rate pseudo-measurement, VQF-like)
 ---------------------------------------------
-First-order low-pass filters (``rest_filter_tau``) of gyro and accelerometer; a gyro sample is a
-rest candidate when ``|ω − ω_lp| < th_g``, ``|ω_lp − b| < th_g`` and ``|a − a_lp| < th_a``.
+First-order low-pass filters (``rest_filter_tau``, Euler steps ``x += dt/τ (u − x)``) of gyro
+and accelerometer; a gyro sample is a rest candidate when ``|ω − ω_lp| < th_g``,
+``|ω_lp − b| < th_g`` and ``|a − a_lp| < th_a``.
 After ``rest_min_s`` of candidates the mean ω̄ of ``rest_decimation`` gyro samples is a
 measurement of the bias: ``ω̄ − b = δb + v``, ``v ~ N(0, rest_gyro_noise² / n)`` per axis
 (three scalar Joseph updates on the bias rows; attitude corrections follow from P's coupling).
@@ -173,7 +174,7 @@ class AttitudeParams:
     def __post_init__(self) -> None:
         """Validate ranges."""
         for name in ("gyro_noise", "acc_noise", "mag_noise", "gravity", "init_tilt_std",
-                     "init_heading_std", "init_bias_std"):
+                     "init_heading_std", "init_bias_std", "rest_filter_tau"):
             v = getattr(self, name)
             if not (v > 0 and math.isfinite(v)):
                 raise ValueError(f"AttitudeParams.{name} must be a positive number, got {v!r}")
@@ -231,10 +232,10 @@ def attitude_coefficients(p: AttitudeParams) -> np.ndarray:
     co[ak.CO_MAG_GYR_GAIN] = p.mag_gyro_gain
     co[ak.CO_MAG_SKIP_REPEAT] = 1.0 if p.mag_skip_repeats else 0.0
     co[ak.CO_REST_VAR] = p.rest_gyro_noise**2
-    co[ak.CO_REST_TH_GYR] = p.rest_th_gyr
-    co[ak.CO_REST_TH_ACC] = p.rest_th_acc
+    co[ak.CO_REST_TH_GYR] = p.rest_th_gyr**2
+    co[ak.CO_REST_TH_ACC] = p.rest_th_acc**2
     co[ak.CO_REST_MIN_T] = p.rest_min_s * 1e9
-    co[ak.CO_REST_ALPHA_TAU] = p.rest_filter_tau
+    co[ak.CO_REST_ALPHA_TAU] = 1.0 / p.rest_filter_tau
     co[ak.CO_MAG_NEW_T] = p.mag_new_s * 1e9
     co[ak.CO_MAG_KEEP_HEADING] = 1.0 if p.mag_new_keep_heading else 0.0
     co[ak.CO_MAG_CAND_TOL] = p.mag_candidate_tol

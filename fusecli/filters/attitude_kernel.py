@@ -75,10 +75,10 @@ CO_MAG_TILT_LOCK = 13  # 1: magnetometer gain on tilt forced to zero
 CO_MAG_HEAD_VAR = 14  # [rad^2] extra heading noise (soft-iron residuals, declination wobble)
 CO_GYR_SCALE_VAR = 15  # rate-dependent gyro PSD: sigma_g^2 += c * |w|^2  [s]
 CO_MAG_GYR_GAIN = 16  # [s] mag noise std += c * |w| * |m| (latency / held samples)
-CO_REST_TH_GYR = 17  # [rad/s] rest: |w - w_lp| and |w_lp - b| below this
-CO_REST_TH_ACC = 18  # [m/s^2] rest: |a - a_lp| below this
+CO_REST_TH_GYR = 17  # [(rad/s)^2] rest: |w - w_lp|^2 and |w_lp - b|^2 below this
+CO_REST_TH_ACC = 18  # [(m/s^2)^2] rest: |a - a_lp|^2 below this
 CO_REST_MIN_T = 19  # [ns] rest confirmed after this long
-CO_REST_ALPHA_TAU = 20  # [s] time constant of the rest low-pass filters
+CO_REST_ALPHA_TAU = 20  # [1/s] inverse time constant of the rest low-pass filters
 CO_REST_VAR = 21  # [(rad/s)^2] zero-rate pseudo-measurement variance per gyro sample (<=0: off)
 CO_MAG_SKIP_REPEAT = 22  # 1: skip magnetometer samples identical to the previous one
 CO_MAG_NEW_T = 23  # [ns] a rejected field stable this long becomes the reference (<=0: off)
@@ -398,19 +398,25 @@ def rest_step(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t:
         ist[IST_REST_INIT] = 1
         ist[IST_REST_START] = -1
         return
-    al = dt / (co[CO_REST_ALPHA_TAU] + dt)
+    al = dt * co[CO_REST_ALPHA_TAU]  # Euler step of the first-order low-pass, dt << tau
+    if al > 1.0:
+        al = 1.0
     st[ST_GLP] += al * (w0 - st[ST_GLP])
     st[ST_GLP + 1] += al * (w1 - st[ST_GLP + 1])
     st[ST_GLP + 2] += al * (w2 - st[ST_GLP + 2])
     st[ST_ALP] += al * (ax - st[ST_ALP])
     st[ST_ALP + 1] += al * (ay - st[ST_ALP + 1])
     st[ST_ALP + 2] += al * (az - st[ST_ALP + 2])
-    dg = ((w0 - st[ST_GLP]) ** 2 + (w1 - st[ST_GLP + 1]) ** 2 + (w2 - st[ST_GLP + 2]) ** 2)
-    lg = ((st[ST_GLP] - st[ST_B]) ** 2 + (st[ST_GLP + 1] - st[ST_B + 1]) ** 2
-          + (st[ST_GLP + 2] - st[ST_B + 2]) ** 2)
-    da = ((ax - st[ST_ALP]) ** 2 + (ay - st[ST_ALP + 1]) ** 2 + (az - st[ST_ALP + 2]) ** 2)
-    thg = co[CO_REST_TH_GYR] ** 2
-    if dg < thg and lg < thg and da < co[CO_REST_TH_ACC] ** 2:
+    thg = co[CO_REST_TH_GYR]
+    rest = ((w0 - st[ST_GLP]) ** 2 + (w1 - st[ST_GLP + 1]) ** 2 + (w2 - st[ST_GLP + 2]) ** 2
+            < thg)
+    if rest:
+        rest = ((st[ST_GLP] - st[ST_B]) ** 2 + (st[ST_GLP + 1] - st[ST_B + 1]) ** 2
+                + (st[ST_GLP + 2] - st[ST_B + 2]) ** 2 < thg)
+    if rest:
+        rest = ((ax - st[ST_ALP]) ** 2 + (ay - st[ST_ALP + 1]) ** 2
+                + (az - st[ST_ALP + 2]) ** 2 < co[CO_REST_TH_ACC])
+    if rest:
         if ist[IST_REST_START] < 0:
             ist[IST_REST_START] = t
         elif t - ist[IST_REST_START] >= co[CO_REST_MIN_T]:
