@@ -99,7 +99,7 @@ def _sensor(name: str, sc: SensorConfig, motion: MotionModel) -> SensorModel:
         sensors = ", ".join(n for n, s in MODELS.items() if s.kind == "sensor")
         raise ConfigError(f"sensor {name!r} needs a 'model'", where=sc.where,
                           hint=f"sensor models: {sensors}")
-    params = dict(sc.params)
+    params = {k: v for k, v in sc.params.items() if k != "components"}
     if sc.std is not None:
         params["std"] = sc.std
     spec = MODELS.get(model_name)
