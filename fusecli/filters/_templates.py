@@ -13,6 +13,7 @@ from numba import njit
 from fusecli.filters import ekf as _ekf
 from fusecli.filters import linalg as _la
 from fusecli.filters import loop as _lp
+from fusecli.filters import manifold as _mf
 from fusecli.filters import pf as _pf
 from fusecli.filters import process as _pr
 from fusecli.filters import ukf as _ukf
@@ -110,6 +111,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
 {update}
             if st < 0:
                 return e, _lp.ERR_UPDATE
+            _mf.normalize_quat(x, qn)
             if stage == 1:
                 ev_nis[e] = nis
                 if st == 0:
