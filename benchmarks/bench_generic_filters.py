@@ -1,0 +1,189 @@
+"""Speed of the generic filters, side by side in one process (run by hand, not in CI).
+
+    python benchmarks/bench_generic_filters.py [--quick]
+
+Prints samples/s (best of several repeats, compile excluded) for
+
+* the 22-state rigid-body EKF with accelerometer + gyroscope updates at every IMU sample,
+* the coordinated-turn (polar) UKF with a position update per sample,
+* the particle filter (1,000 particles, odometry with GNSS updates),
+
+and the ratio against a plain numpy per-sample Python loop over the same model kernels and
+against filterpy's ExtendedKalmanFilter / UnscentedKalmanFilter loops (if installed), plus the
+start-up time of a second process (import + cached kernels + first filtered sample).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from fusecli.filters import testing
+from fusecli.filters.runner import run_filter
+from fusecli.filters.spec import FilterSpec, PFParams, SensorBinding
+from fusecli.models.registry import create_model
+
+
+def best(fn, repeats: int = 3) -> float:
+    """Best wall time of fn() over repeats."""
+    out = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out = min(out, time.perf_counter() - t0)
+    return out
+
+
+def rigid_body_case(n: int):
+    """Log of n IMU samples (acc + gyro) for the 22-state rigid body."""
+    m = create_model("rigid_body", {"noise": 0.1})
+    acc = create_model("accelerometer", {"std": 0.05})
+    gyr = create_model("gyroscope", {"std": 0.01})
+    t = testing.jittered_stamps(n, 100.0, 0.1, seed=1)
+    x0 = np.zeros(22)
+    x0[9] = 1.0
+    x0[13:16] = [0.1, 0.2, 0.3]
+    rng = np.random.default_rng(0)
+    ya = np.tile([0.0, 0.0, 9.81], (n, 1)) + 0.05 * rng.standard_normal((n, 3))
+    yg = np.tile([0.1, 0.2, 0.3], (n, 1)) + 0.01 * rng.standard_normal((n, 3))
+    log = testing.make_log({"acc": (t, ya), "gyr": (t, yg)})
+    b = [SensorBinding("acc", sensor=acc), SensorBinding("gyr", sensor=gyr)]
+    return m, log, b, x0, np.eye(21) * 1e-2
+
+
+def ct_case(n: int):
+    """Log of n position fixes for the polar coordinated turn."""
+    m = create_model("ct_polar", {"noise": 0.05})
+    g = create_model("gnss_position", {"dim": 2, "std": 1.0})
+    t = testing.jittered_stamps(n, 10.0, 0.1, seed=2)
+    x0 = np.array([0.0, 0.0, 10.0, 0.3, 0.1])
+    X = testing.simulate_states(m, x0, t[:2000], seed=3)
+    X = np.resize(X, (n, 5))
+    Y = testing.measure(g.bind(m.state_names), X, seed=4)
+    return m, testing.make_log({"gnss": (t, Y)}), [SensorBinding("gnss", sensor=g)], x0, Y, t
+
+
+def numpy_ekf(m, sensor, t, Y, x0, P0) -> None:
+    """The plain per-sample Python loop: model kernels via their wrappers, numpy algebra."""
+    x, P = x0.copy(), P0.copy()
+    R = sensor.R
+    for k in range(1, len(t)):
+        T = (t[k] - t[k - 1]) * 1e-9
+        F, _ = m.jacobians(x, None, T)
+        Q = m.Q(T, x)
+        x = m.f(x, None, None, T)
+        P = F @ P @ F.T + Q
+        H = sensor.H(x)
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        x = x + K @ (Y[k] - sensor.h(x))
+        IKH = np.eye(len(x)) - K @ H
+        P = IKH @ P @ IKH.T + K @ R @ K.T
+
+
+def main() -> None:
+    """Run all benchmarks and print the table."""
+    quick = "--quick" in sys.argv
+    rows = []
+    # --- rigid body EKF
+    n = 20_000 if quick else 100_000
+    m, log, b, x0, P0 = rigid_body_case(n)
+    run_filter(log, m, b, FilterSpec(), x0, P0)  # compile / load
+    dt = best(lambda: run_filter(log, m, b, FilterSpec(), x0, P0))
+    rows.append(("rigid_body EKF (22 states, acc+gyro per sample)", n / dt, "samples/s"))
+    # --- CT UKF and EKF
+    n = 50_000 if quick else 200_000
+    m, log, b, x0, Y, t = ct_case(n)
+    P0 = np.eye(5)
+    for kind in ("ukf", "ekf"):
+        spec = FilterSpec(type=kind)
+        run_filter(log, m, b, spec, x0, P0)
+        dt = best(lambda spec=spec: run_filter(log, m, b, spec, x0, P0))
+        rows.append((f"ct_polar {kind.upper()} (gnss update per sample)", n / dt, "updates/s"))
+    ukf_rate = rows[1][1]
+    ekf_rate = rows[2][1]
+    gb = b[0].sensor.bind(m.state_names)
+    k = 2000
+    dt = best(lambda: numpy_ekf(m, gb, t[:k], Y[:k], x0, P0), 1)
+    np_rate = k / dt
+    rows.append(("ct_polar EKF, plain numpy per-sample Python loop", np_rate, "updates/s"))
+    try:
+        from filterpy.kalman import (
+            ExtendedKalmanFilter,
+            MerweScaledSigmaPoints,
+            UnscentedKalmanFilter,
+        )
+
+        T0 = 0.1
+        F_of = lambda x: m.jacobians(x, None, T0)[0]  # noqa: E731
+        Q0 = m.Q(T0, x0)
+        ekf = ExtendedKalmanFilter(5, 2)
+        ekf.x, ekf.P, ekf.R, ekf.Q = x0.copy(), P0.copy(), gb.R, Q0
+
+        def fp_ekf() -> None:
+            for kk in range(1, k):
+                ekf.F = F_of(ekf.x)
+                ekf.x = m.f(ekf.x, None, None, T0)
+                ekf.P = ekf.F @ ekf.P @ ekf.F.T + ekf.Q
+                ekf.update(Y[kk], HJacobian=gb.H, Hx=gb.h)
+
+        dt = best(fp_ekf, 1)
+        rows.append(("ct_polar filterpy ExtendedKalmanFilter loop", k / dt, "updates/s"))
+        pts = MerweScaledSigmaPoints(5, alpha=1.0, beta=2.0, kappa=0.0)
+        ukf = UnscentedKalmanFilter(5, 2, T0, hx=gb.h,
+                                    fx=lambda x, dt: m.f(x, None, None, dt), points=pts)
+        ukf.x, ukf.P, ukf.R, ukf.Q = x0.copy(), P0.copy(), gb.R, Q0
+
+        def fp_ukf() -> None:
+            for kk in range(1, k):
+                ukf.predict()
+                ukf.update(Y[kk])
+
+        dt = best(fp_ukf, 1)
+        fp_ukf_rate = k / dt
+        rows.append(("ct_polar filterpy UnscentedKalmanFilter loop", fp_ukf_rate, "updates/s"))
+    except ImportError:
+        fp_ukf_rate = np.nan
+    # --- PF
+    mo = create_model("odometry", {"noise": 0.01})
+    g = create_model("gnss_position", {"dim": 2, "std": 1.0})
+    n = 2_000 if quick else 10_000
+    t = testing.jittered_stamps(n, 10.0, 0.1, seed=5)
+    U = np.tile([5.0, 0.1], (n, 1))
+    X = testing.simulate_states(mo, np.zeros(3), t, U, seed=6, noise=False)
+    Yg = testing.measure(g.bind(mo.state_names), X, seed=7)
+    plog = testing.make_log({"u": (t, U), "gnss": (t, Yg)})
+    pb = [SensorBinding("u", role="input"), SensorBinding("gnss", sensor=g)]
+    spec = FilterSpec(type="pf", pf=PFParams(n_particles=1000))
+    run_filter(plog, mo, pb, spec, np.zeros(3), np.eye(3) * 0.01)
+    dt = best(lambda: run_filter(plog, mo, pb, spec, np.zeros(3), np.eye(3) * 0.01))
+    rows.append(("odometry PF, 1000 particles (input + gnss update)", n / dt, "updates/s"))
+    # --- second process
+    code = ("import time; t0 = time.perf_counter(); import numpy as np; "
+            "from fusecli.filters import testing; from fusecli.filters.runner import run_filter;"
+            "from fusecli.filters.spec import FilterSpec, SensorBinding;"
+            "from fusecli.models.registry import create_model;"
+            "m = create_model('ct_polar', {'noise': 0.05});"
+            "g = create_model('gnss_position', {'dim': 2, 'std': 1.0});"
+            "log = testing.make_log({'gnss': (np.arange(10) * 100_000_000, np.zeros((10, 2)))});"
+            "run_filter(log, m, [SensorBinding('gnss', sensor=g)], FilterSpec(type='ukf'),"
+            " np.array([0, 0, 10.0, 0.3, 0.1]), np.eye(5));"
+            "print(time.perf_counter() - t0)")
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    wall = time.perf_counter() - t0
+    print(f"{'test':58s} {'rate':>12s}")
+    for name, rate, unit in rows:
+        print(f"{name:58s} {rate:12,.0f} {unit}")
+    print(f"ratio ct EKF compiled / plain numpy loop      {ekf_rate / np_rate:8.0f}x")
+    print(f"ratio ct UKF compiled / filterpy UKF loop      {ukf_rate / fp_ukf_rate:8.0f}x")
+    print(f"second process: filter done {float(out.stdout.strip()):.2f} s after start of "
+          f"the script ({wall:.2f} s incl. interpreter start)")
+
+
+if __name__ == "__main__":
+    main()
