@@ -39,14 +39,29 @@ def trajectory_table(result: RunResult) -> pa.Table:
     return pa.table(cols)
 
 
+#: significant digits written: time (ns-exact below 1e6 s), states, standard deviations
+T_DIGITS, STATE_DIGITS, STD_DIGITS = 16, 12, 6
+
+
 def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes]) -> None:
     """Write trajectory.csv to a path (atomically), to ``-`` (stdout) or to a binary stream."""
     table = trajectory_table(result)
 
     def write(fh: IO[bytes]) -> None:
         fh.write((",".join(table.column_names) + "\n").encode())
-        pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(
-            include_header=False, quoting_style="none", batch_size=1 << 16))
+        if table.column_names[0] == "t_ns":  # epoch stamps: exact integers via pyarrow
+            pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(
+                include_header=False, quoting_style="none", batch_size=1 << 16))
+            return
+        from fusecli.io.numfmt import format_rows
+
+        names = table.column_names
+        values = np.column_stack([table.column(c).to_numpy().astype(np.float64)
+                                  for c in names])
+        digits = [T_DIGITS] + [STD_DIGITS if c.startswith("std_") else STATE_DIGITS
+                               for c in names[1:]]
+        for chunk in format_rows(values, digits):
+            fh.write(chunk)
 
     if str(path) == "-":
         write(sys.stdout.buffer)
@@ -70,14 +85,14 @@ def tum_array(result: RunResult) -> np.ndarray:
 
 def write_tum(result: RunResult, path: str | Path) -> None:
     """Write a TUM trajectory file (atomically)."""
+    from fusecli.io.numfmt import format_rows
+
     data = tum_array(result)
-    table = pa.table({name: data[:, j] for j, name in enumerate(
-        ("t", "tx", "ty", "tz", "qx", "qy", "qz", "qw"))})
-    opts = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none",
-                              batch_size=1 << 16)
     with atomic_open(path, "wb") as fh:
         fh.write(b"# t tx ty tz qx qy qz qw (body-to-world, written by fuse)\n")
-        pacsv.write_csv(table, fh, write_options=opts)
+        for chunk in format_rows(data, [T_DIGITS] + [STATE_DIGITS] * 7, sep=" ",
+                                 nan_empty=False):
+            fh.write(chunk)
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
