@@ -72,7 +72,7 @@ def _write_value(buf: np.ndarray, pos: int, x: float, digits: int, nan_empty: bo
         buf[pos] = 45
         pos += 1
         x = -x
-    e = int(math.floor(math.log10(x)))
+    e = int(math.floor(math.log10(x)))  # noqa: RUF046 (numba: keep the int explicit)
     # mantissa as an integer with `digits` digits (log10 may be off by one near powers of 10)
     lo = _I10[digits - 1]
     m = _mantissa(x, e, digits)
