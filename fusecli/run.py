@@ -96,10 +96,7 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
         cal_log = log
     rests = detect_rests(cal_log)
     timings["calibration_s"] = time.perf_counter() - t1
-    for name, sc in cfg.sensors.items():
-        if sc.stream not in cal_log and not (name == "mag" and cfg.model_name == "attitude"):
-            raise ConfigError(f"sensor {name!r} reads stream {sc.stream!r}, which the log does "
-                              f"not have (streams: {', '.join(cal_log)})", where=sc.where)
+    cfg = _present_sensors(cfg, cal_log, log)
     t2 = time.perf_counter()
     engine = get_engine(cfg.model_name)
     result = engine(cfg, cal_log)
@@ -125,6 +122,23 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
         "timings": timings,
     })
     return result
+
+
+def _present_sensors(cfg: Config, cal_log: SensorLog, log: SensorLog) -> Config:
+    """Drop measurement sensors whose stream the log lacks (with a warning); inputs must exist."""
+    import dataclasses
+
+    keep = {}
+    for name, sc in cfg.sensors.items():
+        if sc.stream in cal_log:
+            keep[name] = sc
+        elif sc.role == "input":
+            raise ConfigError(f"input {name!r} reads stream {sc.stream!r}, which the log does "
+                              f"not have (streams: {', '.join(cal_log)})", where=sc.where)
+        else:
+            log.warnings.append(f"sensor {name!r}: the log has no stream {sc.stream!r}; "
+                                "running without it")
+    return dataclasses.replace(cfg, sensors=keep) if len(keep) != len(cfg.sensors) else cfg
 
 
 def compare_with_reference(result: RunResult, log: SensorLog) -> dict[str, Any] | None:

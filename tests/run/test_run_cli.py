@@ -91,7 +91,7 @@ def test_output_rate_decimates(tmp_path, repo):
 
 
 @pytest.mark.parametrize(("override", "match"), [
-    ("sensors.speed.role=measurement", "'speed'"),
+    ("sensors.speed.role=input", "input 'speed' reads stream 'speed'"),
     ("model.params.gyro_nosie=0.1", "did you mean 'gyro_noise'"),
     ("filter.type=particle", "valid choices: ekf, ukf, pf"),
 ])
@@ -99,3 +99,21 @@ def test_config_errors(override, match, repo):
     r = run_cli(["run", str(repo / "configs/imu.yaml"), str(repo / "sample_logs/phone.csv"),
                  "-o", "-", "--set", override])
     assert r.code == 2 and match in r.err, r.err
+
+
+def test_missing_measurement_stream_is_skipped_with_a_warning(tmp_path, repo):
+    # vehicle.yaml names a gyro; a log without one runs on wheels + GNSS and says so
+    from fusecli.io import read_log
+    from fusecli.io.csv_writer import write_canonical_csv
+
+    log = read_log([repo / "sample_logs/car.csv"])
+    del log.streams["gyr"]
+    path = tmp_path / "nogyro.csv"
+    write_canonical_csv(log, path)
+    out = tmp_path / "o"
+    r = run_cli(["run", str(repo / "configs/vehicle.yaml"), str(path), "-o", str(out),
+                 "--no-rerun", "--set", "filter.smoother=none"])
+    assert r.code == 0, r.err
+    report = json.loads((out / "report.json").read_text())
+    assert set(report["sensors"]) == {"wheels", "gnss"}
+    assert any("no stream 'gyr'" in w for w in report["warnings"])
