@@ -18,11 +18,14 @@ sensors:
     params: {components: [z]}
   gnss:
     model: gnss_position
-    std: 1.5
+    std: 3.0          # consumer GPS
     gate: false        # the heading is unknown until the car moves: a gate would lock GNSS out
     params: {dim: 2}
 filter:
+  # the initial heading is the direction of the first GNSS displacement of ≥ 5 m (σ 0.3 rad);
+  # an EKF linearised at a heading that is far off can diverge on the first fixes
   type: ekf
   smoother: rts
   init:
-    std: {px: 3, py: 3, v: 1, h: 3.2, omega: 0.1, bgz: 0.01, kl: 0.01, kr: 0.01}
+    x0: {v: 0, omega: 0, kl: 1, kr: 1}
+    std: {px: 3, py: 3, v: 1, omega: 0.1, bgz: 0.01, kl: 0.01, kr: 0.01}

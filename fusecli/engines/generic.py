@@ -124,6 +124,19 @@ def _initial_attitude(log: SensorLog, window_s: float = 0.05) -> np.ndarray:
     return initial_quaternion(a, m)
 
 
+def _heading_from_track(streams: dict[str, Stream], min_dist: float = 5.0) -> float | None:
+    """Direction (rad, counter-clockwise from east) of the first displacement ≥ ``min_dist`` m
+    of a position stream — the heading of a vehicle that starts by driving forward."""
+    for s in streams.values():
+        if s.unit != "m" or s.components[:2] != ("x", "y") or len(s) < 2:
+            continue
+        d = s.values[:, :2] - s.values[0, :2]
+        far = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) >= min_dist)
+        if far.size:
+            return float(np.arctan2(d[far[0], 1], d[far[0], 0]))
+    return None
+
+
 def _initial(cfg: Config, motion: MotionModel, log: SensorLog,
              streams: dict[str, Stream]) -> tuple[np.ndarray, np.ndarray]:
     init = cfg.filter.init
@@ -141,6 +154,13 @@ def _initial(cfg: Config, motion: MotionModel, log: SensorLog,
                         x0[names.index(p)] = s.values[0, j]
                     break
             break
+    given = dict(init.get("x0") or {})
+    heading = next((h for h in ("h", "psi") if h in names and h not in given), None)
+    track_heading = None
+    if heading is not None and any(p in names for p in ("px", "x")):
+        track_heading = _heading_from_track(streams)
+        if track_heading is not None:
+            x0[names.index(heading)] = track_heading
     qs0 = motion.quaternion_slice
     if qs0 is not None and "acc" in log:
         x0[qs0] = _initial_attitude(log)
@@ -161,6 +181,8 @@ def _initial(cfg: Config, motion: MotionModel, log: SensorLog,
         err_names[qs.start:qs.stop] = ["dtheta_x", "dtheta_y", "dtheta_z"]
     std = np.array([0.5 if n.startswith("dtheta") or n.startswith("q") else 10.0
                     for n in err_names])
+    if track_heading is not None and heading is not None:
+        std[err_names.index(heading)] = 0.3  # the first displacement's direction, not exact
     for key, value in dict(init.get("std") or {}).items():
         if key not in err_names:
             raise ConfigError(f"filter.init.std names state {key!r}, not one of the error "
