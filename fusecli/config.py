@@ -8,7 +8,8 @@ Sections (all optional except ``model``; defaults make short configs work)::
     sensors:      <stream>: {role: input|measurement, model: <sensor model>, std: …, gate: …,
                              params: {...}}
     filter:       type: ekf|ukf|pf, smoother: none|rts, init: {...}, max_dt, ukf: {...}, pf: {...}
-    output:       rate: null|Hz, frame: ENU|NED, rerun: true, tum: true, covariance: diag|full
+    output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
+                  recording's time series), tum: true, csv: true, covariance: diag|full
 
 Every error names the file, the line and the key, lists the valid choices and suggests the
 nearest name for a typo. ``--set filter.type=ukf`` overrides any key (the value is YAML).
@@ -46,8 +47,8 @@ DEFAULTS: dict[str, Any] = {
     "calibration": {"file": None, "auto": False},
     "filter": {"type": "ekf", "smoother": "none", "max_dt": 1.0, "init": {},
                "attitude": "multiplicative", "ukf": {}, "pf": {}},
-    "output": {"rate": None, "frame": "ENU", "rerun": True, "tum": True, "csv": True,
-               "covariance": "diag"},
+    "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": None, "tum": True,
+               "csv": True, "covariance": "diag"},
 }
 _CAL_KEYS = {"file", "auto", "gyr_bias", "acc", "mag", "wheels", "noise"}
 _MODEL_KEYS = {"name", "params"}
@@ -55,7 +56,7 @@ _SENSOR_KEYS = {"role", "model", "stream", "std", "noise", "gate", "params", "co
 _FILTER_KEYS = {"type", "smoother", "max_dt", "init", "attitude", "ukf", "pf", "gate"}
 _UKF_KEYS = {"alpha", "beta", "kappa", "points"}
 _PF_KEYS = {"particles", "resampling", "ess_threshold", "seed"}
-_OUTPUT_KEYS = {"rate", "frame", "rerun", "tum", "csv", "covariance"}
+_OUTPUT_KEYS = {"rate", "frame", "rerun", "rerun_rate", "tum", "csv", "covariance"}
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,7 @@ class OutputConfig:
     rate: float | None = None
     frame: str = "ENU"
     rerun: bool = True
+    rerun_rate: float | None = None  # thin the recording's time series to this rate [Hz]
     tum: bool = True
     csv: bool = True
     covariance: str = "diag"
@@ -291,6 +293,7 @@ def _validate(tree: YDict, source: str) -> Config:
         rate=_number(o, "rate", o["rate"], positive=True, allow_none=True),
         frame=_choice(o, "frame", o["frame"], FRAMES),
         rerun=bool(o["rerun"]),
+        rerun_rate=_number(o, "rerun_rate", o["rerun_rate"], positive=True, allow_none=True),
         tum=bool(o["tum"]),
         csv=bool(o["csv"]),
         covariance=_choice(o, "covariance", o["covariance"], ("diag", "full")),

@@ -162,10 +162,52 @@ def _calibration_summary(calib: Any) -> dict[str, Any]:
     return to_dict(calib)
 
 
+#: rotation taking ENU coordinates to NED: (e, n, u) → (n, e, −d)
+_ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+#: the same rotation as a quaternion (w x y z): 180° about (1, 1, 0)/√2
+_Q_ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
+
+
+def to_ned(result: RunResult) -> RunResult:
+    """The result with world-frame positions and attitudes expressed in NED instead of ENU.
+
+    Positions p_ned = C p_enu; body-to-world attitudes q_ned = q_c ⊗ q_enu (the body frame
+    stays the sensor's); the corresponding state columns and their std are rewritten.
+    """
+    import dataclasses
+
+    from fusecli.evaluate import quat_multiply
+
+    x, std = result.x.copy(), result.std.copy()
+    names = result.state_names
+    pos = None if result.position is None else result.position @ _ENU_TO_NED.T
+    quat = None
+    if result.quaternion is not None:
+        quat = quat_multiply(np.tile(_Q_ENU_TO_NED, (result.n, 1)), result.quaternion)
+    for cols in (("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y")):
+        if all(c in names for c in cols):
+            idx = [names.index(c) for c in cols]
+            if len(idx) == 3:
+                x[:, idx] = x[:, idx] @ _ENU_TO_NED.T
+                std[:, idx] = np.abs(std[:, idx] @ _ENU_TO_NED.T)
+            else:
+                x[:, idx] = x[:, idx[::-1]]
+                std[:, idx] = std[:, idx[::-1]]
+            break
+    q_cols = ("qw", "qx", "qy", "qz")
+    if quat is not None and all(c in names for c in q_cols):
+        x[:, [names.index(c) for c in q_cols]] = quat
+    result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat)
+    result.report["frame"] = "NED"
+    return result
+
+
 def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
                   rerun: bool = True, say: Say = _quiet) -> dict[str, str]:
     """Write the run's files into outdir, all or nothing (staged, then renamed together)."""
     out = Path(outdir)
+    if cfg.output.frame == "NED":
+        result = to_ned(result)
     written: dict[str, str] = {}
     t0 = time.perf_counter()
     with Staging(out) as stage:
@@ -178,7 +220,8 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
         if rerun and cfg.output.rerun:
             from fusecli.io.rerun_writer import write_recording
 
-            if write_recording(result, stage.path("recording.rrd"), title=cfg.source):
+            if write_recording(result, stage.path("recording.rrd"), title=cfg.source,
+                               max_rate_hz=cfg.output.rerun_rate):
                 written["recording"] = str(out / "recording.rrd")
             else:
                 stage.discard("recording.rrd")

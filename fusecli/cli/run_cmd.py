@@ -65,6 +65,10 @@ def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str
     if output == "-":
         from fusecli.io.trajectory import write_trajectory_csv
 
+        if cfg.output.frame == "NED":
+            from fusecli.run import to_ned
+
+            result = to_ned(result)
         write_trajectory_csv(result, "-")
         return
     write_outputs(result, cfg, output, rerun=not no_rerun, say=say)

@@ -56,6 +56,7 @@ warnings). Every plot starts showing the whole run.
 
 from __future__ import annotations
 
+import contextvars
 import json
 import os
 import re
@@ -76,6 +77,7 @@ from fusecli.results import RunResult
 OFF_VALUES = frozenset({"off", "0", "false", "no"})
 #: Rows per chunk sent with ``send_columns`` (keeps chunks a few MB for lazy loading).
 CHUNK_ROWS = 100_000
+_MAX_RATE: contextvars.ContextVar[float | None] = contextvars.ContextVar("max_rate", default=None)
 #: Most points of the static 3-D path line strip.
 MAX_PATH_POINTS = 100_000
 TIMELINE = "time"
@@ -96,11 +98,37 @@ def rerun_disabled() -> bool:
 
 
 def write_recording(
-    result: RunResult, path: str | Path, *, app_id: str = "fuse", title: str | None = None
+    result: RunResult, path: str | Path, *, app_id: str = "fuse", title: str | None = None,
+    max_rate_hz: float | None = None,
 ) -> bool:
-    """Write ``result`` to ``path`` (.rrd, atomically); False, writing nothing, if Rerun is off."""
+    """Write ``result`` to ``path`` (.rrd, atomically); False, writing nothing, if Rerun is off.
+
+    ``max_rate_hz`` thins every time series to at most that many samples per second (the
+    first sample of each 1/max_rate bin) — for long logs whose full-rate recording would be
+    large; None keeps full resolution.
+    """
     if rerun_disabled():
         return False
+    token = _MAX_RATE.set(max_rate_hz)
+    try:
+        return _write(result, path, app_id, title)
+    finally:
+        _MAX_RATE.reset(token)
+
+
+def _thin(t_ns: np.ndarray) -> np.ndarray | None:
+    """Indices keeping at most one sample per 1/max_rate bin, or None (keep all)."""
+    rate = _MAX_RATE.get()
+    if rate is None or len(t_ns) < 2:
+        return None
+    span = (int(t_ns[-1]) - int(t_ns[0])) * 1e-9
+    if len(t_ns) <= rate * span * 1.05:
+        return None
+    b = np.floor((t_ns - t_ns[0]) * (1e-9 * rate)).astype(np.int64)
+    return np.flatnonzero(np.concatenate(([True], np.diff(b) > 0)))
+
+
+def _write(result: RunResult, path: str | Path, app_id: str, title: str | None) -> bool:
     rec = rr.RecordingStream(app_id, recording_id=uuid.uuid4().hex)
     if not rr.is_enabled(rec):  # the SDK decided otherwise (e.g. a value fuse does not know)
         return False
@@ -188,6 +216,9 @@ def _scalars(rec: rr.RecordingStream, entity: str, t_ns: np.ndarray, values: np.
     v = np.asarray(values, np.float64)
     if v.ndim == 1:
         v = v.reshape(-1, 1)
+    keep = _thin(np.asarray(t_ns, np.int64))
+    if keep is not None:
+        t_ns, v = np.asarray(t_ns)[keep], v[keep]
     _send(rec, entity, t_ns, lambda a: rr.Scalars.columns(scalars=a), v)
 
 

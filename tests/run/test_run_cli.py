@@ -117,3 +117,22 @@ def test_missing_measurement_stream_is_skipped_with_a_warning(tmp_path, repo):
     report = json.loads((out / "report.json").read_text())
     assert set(report["sensors"]) == {"wheels", "gnss"}
     assert any("no stream 'gyr'" in w for w in report["warnings"])
+
+
+def test_ned_output_frame(tmp_path, repo):
+    from scipy.spatial.transform import Rotation
+
+    outs = {}
+    for frame in ("ENU", "NED"):
+        out = tmp_path / frame
+        r = run_cli(["run", str(repo / "configs/imu.yaml"), str(repo / "sample_logs/phone.csv"),
+                     "-o", str(out), "--no-rerun", "-q", "--set", f"output.frame={frame}"])
+        assert r.code == 0, r.err
+        outs[frame] = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    q = {f: np.column_stack([d[c] for c in ("qw", "qx", "qy", "qz")]) for f, d in outs.items()}
+    r_enu = Rotation.from_quat(q["ENU"][:, [1, 2, 3, 0]])
+    r_ned = Rotation.from_quat(q["NED"][:, [1, 2, 3, 0]])
+    # the body's up axis is ENU +z and NED −z; its forward axis swaps east/north
+    up_enu = r_enu.apply([0, 0, 1.0])
+    up_ned = r_ned.apply([0, 0, 1.0])
+    np.testing.assert_allclose(up_ned, up_enu[:, [1, 0, 2]] * [1, 1, -1], atol=1e-9)
