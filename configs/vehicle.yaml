@@ -22,7 +22,7 @@ sensors:
     gate: false        # the heading is unknown until the car moves: a gate would lock GNSS out
     params: {dim: 2}
 filter:
-  # the initial heading is the direction of the first GNSS displacement of ≥ 5 m (σ 0.3 rad);
+  # the initial heading is the direction of the first GNSS displacement of ≥ 20 m (σ 0.3 rad);
   # an EKF linearised at a heading that is far off can diverge on the first fixes
   type: ekf
   smoother: rts

@@ -124,8 +124,9 @@ def _initial_attitude(log: SensorLog, window_s: float = 0.05) -> np.ndarray:
     return initial_quaternion(a, m)
 
 
-def _heading_from_track(streams: dict[str, Stream], min_dist: float = 5.0) -> float | None:
+def _heading_from_track(streams: dict[str, Stream], min_dist: float = 20.0) -> float | None:
     """Direction (rad, counter-clockwise from east) of the first displacement ≥ ``min_dist`` m
+    (well beyond GNSS noise, so two fixes of a standing car cannot fake it)
     of a position stream — the heading of a vehicle that starts by driving forward."""
     for s in streams.values():
         if s.unit != "m" or s.components[:2] != ("x", "y") or len(s) < 2:
