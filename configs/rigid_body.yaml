@@ -4,7 +4,8 @@
 # The quaternion is estimated multiplicatively (3-D attitude error in the covariance).
 # Position is only dead-reckoned (no position sensor): expect it to drift. With the gyro as a
 # measurement (not an input) the attitude is less accurate than ahrs.yaml's: on the aggressive
-# simulated phone sample ~7° RMS against ~1.4° (the noise PSDs below were chosen there).
+# simulated phone sample ~6° RMS inclination against ~1°, and without a magnetometer the
+# heading is not observable (the noise PSDs below were chosen on that sample).
 #   fuse run configs/rigid_body.yaml sample_logs/phone.csv -o out/
 model:
   name: rigid_body

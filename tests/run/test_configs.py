@@ -17,7 +17,7 @@ CONFIGS = sorted(p.name for p in (REPO / "configs").glob("*.yaml")
 CASES = {
     "ahrs.yaml": ("phone.csv", [], {"attitude_total_deg": 2.0}),
     "imu.yaml": ("phone.csv", [], {"attitude_inclination_deg": 2.0}),
-    "rigid_body.yaml": ("phone.csv", [], {"attitude_total_deg": 12.0}),
+    "rigid_body.yaml": ("phone.csv", [], {"attitude_inclination_deg": 12.0}),
     "odometry.yaml": ("car.csv", ["--align"], {"position_rmse_m": 60.0}),
     "vehicle.yaml": ("car.csv", [], {"position_rmse_m": 5.0}),
     "tracking_cv.yaml": ("target.csv", [], {"position_rmse_m": 1.5}),
