@@ -20,19 +20,21 @@ from fusecli.filters import ukf as _ukf
 {imports}
 '''
 
-# one branch per motion model of the module: Jacobians at {x} by the route, then Q̄
+# one branch per motion model of the module: Jacobians at {x} by the route, then Q̄ (all into
+# preallocated arrays Am, Bwm, Fm; {Acall} etc. are the model's *_into kernel or a copy)
 MOTION_BRANCH = """{ind}{kw} mid == {k}:
-{ind}    A = _A{k}({x}, u, mp)
-{ind}    Bw = _Bw{k}({x}, u, mp)
-{ind}    if route == 1:
-{ind}        F, G = _zoh(A, Bw, h)
-{ind}    else:
-{ind}        F, G = _jac{k}({x}, u, h, mp)"""
+{ind}    if needA:
+{ind}        {Acall}
+{ind}    {Bwcall}
+{ind}    if needF:
+{ind}        if route == 1:
+{ind}            Fz, _Gz = _zoh(Am, Bwm, h)
+{ind}            _la.copy2(Fm, Fz)
+{ind}        else:
+{ind}            {Fcall}"""
 MOTION_ELSE = """{ind}else:
-{ind}    A = np.zeros((1, 1))
-{ind}    Bw = A
-{ind}    F = A"""
-NOISE = "_pr.discrete_q(qmeth, A, Bw, F, qw, h, Qf, W1, W2)"
+{ind}    pass"""
+NOISE = "_pr.discrete_q_ws(qmeth, Am, Bwm, Fm, qw, h, Qf, W1, W2, qws, qiws, qst)"
 # propagation of one state / all sigma points / all particles through f
 F_BRANCH = """{ind}{kw} mid == {k}:
 {ind}    {body}"""
@@ -57,6 +59,23 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                                                wk[16], wk[17], wk[18])
     xm, gam, D0, Y, SW = wk[19], wk[20], wk[21], wk[22], wk[23]
     Fe = np.zeros((ne, ne))
+    nw = ints[8]
+    mm = max(ints[9], 1)
+    xn = np.zeros(n)
+    Am = np.zeros((n, n))
+    Bwm = np.zeros((n, nw))
+    Fm = np.zeros((n, n))
+    yh = np.zeros(mm)
+    Hm = np.zeros((mm, n))
+    nzi = np.zeros((mm, ne + 1), dtype=np.int64)
+    qws = np.zeros((_pr.NWS, n, n))
+    qiws = np.zeros(3 * n, dtype=np.int64)
+    qst = np.zeros(2)
+    rdiag = np.zeros(R.shape[0], dtype=np.bool_)
+    for s in range(R.shape[0]):
+        rdiag[s] = _ekf.is_diagonal(R[s, :mlen[s], :mlen[s]])
+    needF = {is_ekf} or qmeth == 1
+    needA = qmeth == 2 or (route == 1 and needF)
     _ukf.weights(ne, flts[3], flts[4], flts[5], wm, wc, gam)
     w0 = np.zeros(ints[8])
     ones = np.ones(ints[9])
@@ -133,19 +152,18 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
 EKF_PREDICT = '''{fprop}
 {step}
                 {noise}
-                ok = _ekf.ekf_predict(x, P, xn, F, Qf, qs, qn, smooth, Phi, Fe, Qe, Ene, Fne,
+                ok = _ekf.ekf_predict(x, P, xn, Fm, Qf, qs, qn, smooth, Phi, Fe, Qe, Ene, Fne,
                                       Pn, SW, nz, cnt)'''
 
 EKF_UPDATE = '''{dispatch}
-            st, nis = _ekf.ekf_update_h(x, P, yv[:m], yhat, H, R[s, :m, :m], ts, qs, He, upd,
-                                        xtmp)'''
+            st, nis = _ekf.ekf_update_auto(x, P, yv[:m], yh[:m], Hm[:m], R[s, :m, :m], ts, qs,
+                                           He, upd, xtmp, nzi, rdiag[s])'''
 
 EKF_BRANCH = '''            {kw} kid == {k}:
-                yhat = _h{k}(x, sidx[s, :li], sp[s, :lp])
-                H = _H{k}(x, sidx[s, :li], sp[s, :lp])'''
+                {hcall}
+                {Hcall}'''
 EKF_ELSE = '''            else:
-                yhat = np.zeros(1)
-                H = np.zeros((1, n))'''
+                pass'''
 
 UKF_PREDICT = '''                ok = _ukf.sigma_points(x, P, qs, gam[0], chi, L, D0)
                 if ok:
@@ -164,7 +182,7 @@ UKF_UPDATE = '''            st = -1
 
 SIGMA_BRANCH = '''                {kw} kid == {k}:
                     for i in range(ns):
-                        _la.copy1(Y[i], _h{k}(chi[i], sidx[s, :li], sp[s, :lp]))'''
+                        {hcall}'''
 
 # ---------------------------------------------------------------------------- PF
 PF = '''
@@ -191,6 +209,16 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
             _la.chol(R[s, :mlen[s], :mlen[s]], Lr[s, :mlen[s], :mlen[s]])
     Xb = np.empty_like(X)
     idx = np.empty(npart, dtype=np.int64)
+    nw = ints[8]
+    xn = np.zeros(n)
+    Am = np.zeros((n, n))
+    Bwm = np.zeros((n, nw))
+    Fm = np.zeros((n, n))
+    qws = np.zeros((_pr.NWS, n, n))
+    qiws = np.zeros(3 * n, dtype=np.int64)
+    qst = np.zeros(2)
+    needF = qmeth == 1
+    needA = qmeth == 2 or (route == 1 and needF)
     _pf.moments(X, logw, xm, Pm)
     for e in range(e0, e1):
         t = ev_t[e]
@@ -248,4 +276,4 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
 
 PF_BRANCH = '''                {kw} kid == {k}:
                     for i in range(npart):
-                        _la.copy1(Yh[i], _h{k}(X[i], sidx[s, :li], sp[s, :lp]))'''
+                        {hcall}'''

@@ -66,43 +66,105 @@ MotionSet = tuple[Callable[..., object], Callable[..., object], Callable[..., ob
 SensorSet = tuple[Callable[..., object], Callable[..., object]]
 
 _FPROP = {
-    "ekf": ("xn = _f{k}(x, u, w0, h, mp)", "xn = np.zeros(1)", 16),
-    "ukf": ("for i in range(ns):\n{ind}        _la.copy1(chin[i], _f{k}(chi[i], u, w0, h, mp))",
-            "pass", 20),
+    "ekf": ("{f(x, xn)}", 16),
+    "ukf": ("for i in range(ns):\n{ind}        {f(chi[i], chin[i])}", 20),
     "pf": ("for i in range(npart):\n{ind}        _pf.randn(rng, z)\n"
-           "{ind}        _pf.add_noise(_f{k}(X[i], u, w0, h, mp), W2, z, X[i])", "pass", 16),
+           "{ind}        {f(X[i], xn)}\n"
+           "{ind}        _pf.add_noise(xn, W2, z, X[i])", 16),
 }
+
+
+def _into_name(fn: Callable[..., object], suffix: str) -> tuple[str, str] | None:
+    """(module, name) of the in-place variant ``<name><suffix>`` of a kernel, if it exists."""
+    mod, name = _ref(fn)
+    target = getattr(sys.modules.get(mod) or importlib.import_module(mod), name + suffix, None)
+    return (mod, name + suffix) if target is not None else None
+
+
+def _calls(kind: str, k: int, alias: str, fn: Callable[..., object], suffix: str,
+           imports: list[str]) -> str:
+    """Call text of kernel slot (alias, k) writing into its preallocated output."""
+    into = _into_name(fn, suffix)
+    if into is not None:
+        imports.append(f"from {into[0]} import {into[1]} as {alias}i{k}")
+    return "i" if into is not None else ""
 
 
 def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]) -> str:
     """Text of the generated module for filter ``kind`` over a set of models and sensors.
 
     ``motions[k]`` = (f, jac, A, Bw) of motion slot k (runtime id ``mid``), ``sensors[k]`` =
-    (h, H) of sensor slot k (the runner maps each binding to its slot).
+    (h, H) of sensor slot k (the runner maps each binding to its slot). A kernel's in-place
+    variant (``<f>_into``, ``<jac>_F_into``, ``<A>_into``, ``<Bw>_into``, ``<h>_into``,
+    ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
+    kernel's result is copied into the preallocated array.
     """
     T = _templates
     imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
+    mcalls = []
     for k, kern in enumerate(motions):
         for alias, fn in zip(("_f", "_jac", "_A", "_Bw"), kern, strict=True):
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}{k}")
+        f, jac, A, Bw = kern
+        fi = _calls(kind, k, "_f", f, "_into", imports)
+        ji = _calls(kind, k, "_jac", jac, "_F_into", imports)
+        ai = _calls(kind, k, "_A", A, "_into", imports)
+        bi = _calls(kind, k, "_Bw", Bw, "_into", imports)
+        mcalls.append((fi, ji, ai, bi))
+    scalls = []
     for k, (h, H) in enumerate(sensors):
         for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}")
-    body, other, width = _FPROP[kind]
+        scalls.append((_calls(kind, k, "_h", h, "_into", imports),
+                       _calls(kind, k, "_H", H, "_into", imports)))
+    body, width = _FPROP[kind]
     ind = " " * width
     xs = "xm" if kind == "pf" else "x"
     step_ind = " " * (20 if kind == "ukf" else 16)
+
+    def fcall(k: int, xin: str, xout: str) -> str:
+        if mcalls[k][0]:
+            return f"_fi{k}({xin}, u, w0, h, mp, {xout})"
+        return f"_la.copy1({xout}, _f{k}({xin}, u, w0, h, mp))"
+
+    def fprop_body(k: int) -> str:
+        text = body.replace("{ind}", ind)
+        for xin, xout in (("x", "xn"), ("chi[i]", "chin[i]"), ("X[i]", "xn")):
+            text = text.replace("{f(" + xin + ", " + xout + ")}", fcall(k, xin, xout))
+        return text
+
     fprop = "\n".join(T.F_BRANCH.format(ind=ind, kw="elif" if k else "if", k=k,
-                                         body=body.format(k=k, ind=ind))
+                                         body=fprop_body(k))
                        for k in range(len(motions)))
-    fprop += f"\n{ind}else:\n{ind}    {other}"
-    step = "\n".join(T.MOTION_BRANCH.format(ind=step_ind, kw="elif" if k else "if", k=k, x=xs)
-                      for k in range(len(motions)))
-    step += "\n" + T.MOTION_ELSE.format(ind=step_ind)
-    tpl = {"ekf": T.EKF_BRANCH, "ukf": T.SIGMA_BRANCH, "pf": T.PF_BRANCH}[kind]
-    branches = [tpl.format(kw="elif" if k else "if", k=k) for k in range(len(sensors))]
+    fprop += f"\n{ind}else:\n{ind}    pass"
+    steps = []
+    for k in range(len(motions)):
+        _, ji, ai, bi = mcalls[k]
+        acall = (f"_Ai{k}({xs}, u, mp, Am)" if ai else f"_la.copy2(Am, _A{k}({xs}, u, mp))")
+        bcall = (f"_Bwi{k}({xs}, u, mp, Bwm)" if bi
+                 else f"_la.copy2(Bwm, _Bw{k}({xs}, u, mp))")
+        fc = (f"_jaci{k}({xs}, u, h, mp, Fm)" if ji
+              else f"_la.copy2(Fm, _jac{k}({xs}, u, h, mp)[0])")
+        steps.append(T.MOTION_BRANCH.format(ind=step_ind, kw="elif" if k else "if", k=k,
+                                            Acall=acall, Bwcall=bcall, Fcall=fc))
+    step = "\n".join(steps) + "\n" + T.MOTION_ELSE.format(ind=step_ind)
+    args = "sidx[s, :li], sp[s, :lp]"
+    branches = []
+    for k in range(len(sensors)):
+        hi, Hi = scalls[k]
+        if kind == "ekf":
+            hc = (f"_hi{k}(x, {args}, yh)" if hi else f"_la.copy1(yh, _h{k}(x, {args}))")
+            Hc = (f"_Hi{k}(x, {args}, Hm)" if Hi else f"_la.copy2(Hm, _H{k}(x, {args}))")
+            branches.append(T.EKF_BRANCH.format(kw="elif" if k else "if", k=k, hcall=hc,
+                                                Hcall=Hc))
+        else:
+            xi, yo = ("chi[i]", "Y[i]") if kind == "ukf" else ("X[i]", "Yh[i]")
+            hc = (f"_hi{k}({xi}, {args}, {yo})" if hi
+                  else f"_la.copy1({yo}, _h{k}({xi}, {args}))")
+            tpl = T.SIGMA_BRANCH if kind == "ukf" else T.PF_BRANCH
+            branches.append(tpl.format(kw="elif" if k else "if", k=k, hcall=hc))
     if kind == "ekf":
         branches.append(T.EKF_ELSE if branches else T.EKF_ELSE.replace("else:", "if True:"))
     dispatch = "\n".join(branches) if branches else "                pass"
@@ -113,7 +175,8 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
             step=step, noise=T.NOISE, fprop=fprop)
         upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
-        text += T.KF.replace("{predict}", pred).replace("{update}", upd)
+        text += (T.KF.replace("{predict}", pred).replace("{update}", upd)
+                 .replace("{is_ekf}", "True" if kind == "ekf" else "False"))
     return text
 
 

@@ -148,6 +148,106 @@ def update_work(ne: int, mmax: int) -> Array:
 
 
 @njit(cache=True)
+def is_diagonal(R: Array) -> bool:
+    """True when the off-diagonal entries of R are all zero (sequential updates apply)."""
+    m = R.shape[0]
+    for a in range(m):
+        for b in range(m):
+            if a != b and R[a, b] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array,
+                   thr: float, qs: int, W: Array, xtmp: Array, nzi: Array) -> tuple[int, float]:
+    """``ekf_update`` for a diagonal R: m sequential scalar updates, no m×m inverse.
+
+    NIS (and the gate) use the full ``S = Hₑ P Hₑᵀ + R`` before any change; then for each
+    component a (``h = Hₑ[a]``, ``u = P hᵀ``, ``s = h u + R_aa``, ``K = u/s``, innovation
+    corrected by the state change so far, ``ν_a − h d``): ``d += K ν̃_a`` and the Joseph form
+    ``P ← P − K uᵀ − u Kᵀ + s K Kᵀ`` (upper half, mirrored). Equal to the batch update in
+    exact arithmetic; O(m·n_e²) with sparse h. nzi: int work array (≥ m, ≥ n_e + 1).
+    """
+    m = yhat.shape[0]
+    ne = P.shape[0]
+    U = W[0:ne, 0:m]            # P Heᵀ (column a, then the current u)
+    S = W[2 * ne:2 * ne + m, 0:m]
+    L = W[2 * ne + m:2 * ne + 2 * m, 0:m]
+    nu = W[2 * ne + 2 * m, 0:m]
+    tmp = W[2 * ne + 2 * m + 1, 0:m]
+    d = W[2 * ne + 2 * m + 2, 0:ne]
+    # U = P Heᵀ (skip zeros of He); nzi[a, :c] = non-zero columns of He[a], nzi[a, ne] = c
+    for i in range(ne):
+        for a in range(m):
+            U[i, a] = 0.0
+    for a in range(m):
+        c = 0
+        for k in range(ne):
+            h = He[a, k]
+            if h != 0.0:
+                nzi[a, c] = k
+                c += 1
+                for i in range(ne):
+                    U[i, a] += P[i, k] * h
+        nzi[a, ne] = c
+    for a in range(m):
+        for b in range(m):
+            sab = R[a, b]
+            for t in range(nzi[a, ne]):
+                k = nzi[a, t]
+                sab += He[a, k] * U[k, b]
+            S[a, b] = sab
+    for a in range(m):
+        for b in range(a + 1, m):
+            v = 0.5 * (S[a, b] + S[b, a])
+            S[a, b] = v
+            S[b, a] = v
+        nu[a] = y[a] - yhat[a]
+    if not chol(S, L):
+        return -1, np.nan
+    nis = chol_quad(L, nu, tmp)
+    if thr > 0.0 and nis > thr:
+        return 1, nis
+    for i in range(ne):
+        d[i] = 0.0
+    for a in range(m):
+        c = nzi[a, ne]
+        if a > 0:
+            for i in range(ne):
+                sa = 0.0
+                for t in range(c):
+                    k = nzi[a, t]
+                    sa += P[i, k] * He[a, k]
+                U[i, a] = sa
+        s = R[a, a]
+        hd = 0.0
+        for t in range(c):
+            k = nzi[a, t]
+            s += He[a, k] * U[k, a]
+            hd += He[a, k] * d[k]
+        if not s > 0.0:
+            return -1, np.nan
+        inn = nu[a] - hd
+        inv = 1.0 / s
+        for i in range(ne):
+            ui = U[i, a]
+            ki = ui * inv
+            d[i] += ki * inn
+            # Joseph: P − K uᵀ − u Kᵀ + s K Kᵀ, row i as P_ij − k_i u_j + (s k_i − u_i) k_j
+            ci = s * ki - ui
+            for j in range(i, ne):
+                uj = U[j, a]
+                v = P[i, j] - ki * uj + ci * (uj * inv)
+                P[i, j] = v
+                P[j, i] = v
+    boxplus(x, d, qs, xtmp)
+    for i in range(x.shape[0]):
+        x[i] = xtmp[i]
+    return 0, nis
+
+
+@njit(cache=True)
 def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn: int,
                 smooth: bool, Phi: Array, Fe: Array, Qe: Array, Ene: Array, Fne: Array,
                 Pn: Array, W: Array, nz: Array, cnt: Array) -> bool:
@@ -176,4 +276,17 @@ def ekf_update_h(x: Array, P: Array, y: Array, yhat: Array, H: Array, R: Array, 
     m = yhat.shape[0]
     Hm = He[:m]
     right_E(H, x, qs, Hm)
+    return ekf_update(x, P, y, yhat, Hm, R, thr, qs, W, xtmp)
+
+
+@njit(cache=True)
+def ekf_update_auto(x: Array, P: Array, y: Array, yhat: Array, H: Array, R: Array,
+                    thr: float, qs: int, He: Array, W: Array, xtmp: Array, nzi: Array,
+                    diag: bool) -> tuple[int, float]:
+    """``ekf_update_h``, by sequential scalar updates when R is diagonal (``diag``)."""
+    m = yhat.shape[0]
+    Hm = He[:m]
+    right_E(H, x, qs, Hm)
+    if diag:
+        return ekf_update_seq(x, P, y, yhat, Hm, R, thr, qs, W, xtmp, nzi)
     return ekf_update(x, P, y, yhat, Hm, R, thr, qs, W, xtmp)

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from fusecli.models.rotation import quat_exp, quat_log, quat_mul
+from fusecli.models.rotation import _sinc_half, quat_log, quat_mul
 
 Array = np.ndarray
 
@@ -43,10 +43,20 @@ def boxplus(x: Array, d: Array, qs: int, out: Array) -> None:
         out[i] = x[i] + d[i]
     for i in range(qs + 4, n):
         out[i] = x[i] + d[i - 1]
-    q = quat_mul(x[qs:qs + 4], quat_exp(d[qs:qs + 3]))
-    s = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    for k in range(4):
-        out[qs + k] = q[k] * s
+    r0, r1, r2 = d[qs], d[qs + 1], d[qs + 2]
+    a = 0.5 * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    sig = 0.5 * _sinc_half(a)
+    ew, ex, ey, ez = math.cos(a), sig * r0, sig * r1, sig * r2
+    qw, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
+    o0 = qw * ew - qx * ex - qy * ey - qz * ez
+    o1 = qw * ex + qx * ew + qy * ez - qz * ey
+    o2 = qw * ey - qx * ez + qy * ew + qz * ex
+    o3 = qw * ez + qx * ey - qy * ex + qz * ew
+    s = 1.0 / math.sqrt(o0 * o0 + o1 * o1 + o2 * o2 + o3 * o3)
+    out[qs] = o0 * s
+    out[qs + 1] = o1 * s
+    out[qs + 2] = o2 * s
+    out[qs + 3] = o3 * s
 
 
 @njit(cache=True)
@@ -100,18 +110,17 @@ def right_E(M: Array, x: Array, qs: int, out: Array) -> None:
             for j in range(n):
                 out[i, j] = M[i, j]
         return
-    Sb = np.empty((4, 3))
-    _sbar(x[qs:qs + 4], Sb)
+    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(r):
         for j in range(qs):
             out[i, j] = M[i, j]
         for j in range(qs + 4, n):
             out[i, j - 1] = M[i, j]
-        for c in range(3):
-            s = 0.0
-            for k in range(4):
-                s += M[i, qs + k] * Sb[k, c]
-            out[i, qs + c] = 0.5 * s
+        m0, m1, m2, m3 = M[i, qs], M[i, qs + 1], M[i, qs + 2], M[i, qs + 3]
+        # S̄(q) = [[-x, -y, -z], [w, -z, y], [z, w, -x], [-y, x, w]]
+        out[i, qs] = 0.5 * (-m0 * qx + m1 * w + m2 * qz - m3 * qy)
+        out[i, qs + 1] = 0.5 * (-m0 * qy - m1 * qz + m2 * w + m3 * qx)
+        out[i, qs + 2] = 0.5 * (-m0 * qz + m1 * qy - m2 * qx + m3 * w)
 
 
 @njit(cache=True)
@@ -123,20 +132,18 @@ def left_Eplus(M: Array, x: Array, qs: int, out: Array) -> None:
             for j in range(c):
                 out[i, j] = M[i, j]
         return
-    Sb = np.empty((4, 3))
-    _sbar(x[qs:qs + 4], Sb)
+    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(qs):
         for j in range(c):
             out[i, j] = M[i, j]
     for i in range(qs + 4, n):
         for j in range(c):
             out[i - 1, j] = M[i, j]
-    for a in range(3):
-        for j in range(c):
-            s = 0.0
-            for k in range(4):
-                s += Sb[k, a] * M[qs + k, j]
-            out[qs + a, j] = 2.0 * s
+    for j in range(c):
+        m0, m1, m2, m3 = M[qs, j], M[qs + 1, j], M[qs + 2, j], M[qs + 3, j]
+        out[qs, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
+        out[qs + 1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
+        out[qs + 2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
 
 
 @njit(cache=True)

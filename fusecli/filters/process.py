@@ -10,6 +10,12 @@ With ``Q_c = B_w diag(q) B_wᵀ`` (q: the PSD of w):
   ``2‖A‖₁h ≤ ½``; a longer T is halved k times and doubled back exactly with
   ``Q̄(2h) = Q̄(h) + e^{Ah} Q̄(h) e^{Aᵀh}`` (explicit loops, no BLAS, small compiled code).
   For nilpotent A (integrators) the series is finite.
+
+  The integral is evaluated per block: the indices are split into the connected components
+  of the non-zero pattern of A and Q_c (a component with Q_c = 0 has Q̄ = 0, one with A = 0
+  has Q̄ = T Q_c), so the 22-state rigid body costs three 3×3 integrators and one 7×7
+  block instead of a dense 22×22 series. When A, B_w and T repeat (|T − T_prev| < 1e-9·T,
+  an LTI model at a constant rate) the previous Q̄ is reused (``discrete_q_ws``).
 """
 
 from __future__ import annotations
@@ -24,15 +30,31 @@ METHODS = {"TQ": 0, "TGQGT": 1, "van_loan": 2}
 
 @njit(cache=True)
 def _qc(Bw: Array, qw: Array, out: Array) -> None:
-    """``out = B_w diag(qw) B_wᵀ``."""
+    """``out = B_w diag(qw) B_wᵀ`` (column by column over the non-zeros of B_w)."""
     n, m = Bw.shape
     for i in range(n):
-        for j in range(i, n):
-            s = 0.0
-            for k in range(m):
-                s += Bw[i, k] * qw[k] * Bw[j, k]
-            out[i, j] = s
-            out[j, i] = s
+        for j in range(n):
+            out[i, j] = 0.0
+    for k in range(m):
+        q = qw[k]
+        if q == 0.0:
+            continue
+        for i in range(n):
+            bi = Bw[i, k]
+            if bi != 0.0:
+                c = bi * q
+                for j in range(n):
+                    bj = Bw[j, k]
+                    if bj != 0.0:
+                        out[i, j] += c * bj
+
+
+NWS = 8  # work planes of ``discrete_q_ws``
+
+
+def q_work(n: int) -> tuple[Array, Array, Array]:
+    """Work arrays of ``discrete_q_ws`` for an n-state model: (ws, iws, st)."""
+    return np.zeros((NWS, n, n)), np.zeros(3 * n, dtype=np.int64), np.zeros(2)
 
 
 @njit(cache=True)
@@ -40,16 +62,75 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
                out: Array, W1: Array, W2: Array) -> None:
     """Discrete process-noise covariance into ``out`` (n×n); W1, W2 are n×n work arrays."""
     n = out.shape[0]
+    ws = np.zeros((NWS, n, n))
+    iws = np.zeros(3 * n, dtype=np.int64)
+    st = np.zeros(2)
+    discrete_q_ws(method, A, Bw, F, qw, T, out, W1, W2, ws, iws, st)
+
+
+@njit(cache=True)
+def _find(par: Array, i: int) -> int:
+    while par[i] != i:
+        par[i] = par[par[i]]
+        i = par[i]
+    return i
+
+
+@njit(cache=True)
+def _same_as_last(A: Array, Bw: Array, T: float, ws: Array, st: Array) -> bool:
+    """True when (A, B_w, T) equal the previous call's (then Q̄ in ``out`` is still valid)."""
+    n, m = Bw.shape
+    if st[1] == 0.0 or m > n or not abs(T - st[0]) < 1e-9 * T:
+        return False
+    pa = ws[6]
+    pb = ws[7]
+    for i in range(n):
+        for j in range(n):
+            if A[i, j] != pa[i, j]:
+                return False
+        for j in range(m):
+            if Bw[i, j] != pb[i, j]:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _remember(A: Array, Bw: Array, T: float, ws: Array, st: Array) -> None:
+    n, m = Bw.shape
+    if m > n:
+        st[1] = 0.0
+        return
+    for i in range(n):
+        for j in range(n):
+            ws[6, i, j] = A[i, j]
+        for j in range(m):
+            ws[7, i, j] = Bw[i, j]
+    st[0] = T
+    st[1] = 1.0
+
+
+@njit(cache=True)
+def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
+                  out: Array, W1: Array, W2: Array, ws: Array, iws: Array,
+                  st: Array) -> None:
+    """``discrete_q`` with preallocated work (``q_work``): block-wise Van Loan, reuse of Q̄.
+
+    ``out`` must hold the previous call's result when ``st`` says it is valid (the caller
+    passes the same ``out`` every step; another writer must reset ``st[1] = 0``).
+    """
+    n = out.shape[0]
     if method == 1:
         m = Bw.shape[1]
-        Gb = np.zeros((n, m))
+        Gb = ws[0]
         for i in range(n):
+            for j in range(m):
+                Gb[i, j] = 0.0
             for k in range(n):
                 f = F[i, k]
                 if f != 0.0:
                     for j in range(m):
                         Gb[i, j] += f * Bw[k, j]
-        _qc(Gb, qw, out)
+        _qc(Gb[:, :m], qw, out)
         for i in range(n):
             for j in range(n):
                 out[i, j] *= T
@@ -60,6 +141,63 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
             for j in range(n):
                 out[i, j] = T * W1[i, j]
         return
+    if _same_as_last(A, Bw, T, ws, st):
+        return
+    _remember(A, Bw, T, ws, st)
+    # connected components of the pattern of A and Q_c
+    par = iws[0:n]
+    mem = iws[n:2 * n]
+    for i in range(n):
+        par[i] = i
+    for i in range(n):
+        for j in range(n):
+            if i != j and (A[i, j] != 0.0 or W1[i, j] != 0.0):
+                ri = _find(par, i)
+                rj = _find(par, j)
+                if ri != rj:
+                    par[max(ri, rj)] = min(ri, rj)
+    for i in range(n):
+        par[i] = _find(par, i)
+        for j in range(n):
+            out[i, j] = 0.0
+    for r in range(n):
+        if par[r] != r:
+            continue
+        k = 0
+        for i in range(r, n):
+            if par[i] == r:
+                mem[k] = i
+                k += 1
+        qnz = False
+        anz = False
+        for a in range(k):
+            for b in range(k):
+                if W1[mem[a], mem[b]] != 0.0:
+                    qnz = True
+                if A[mem[a], mem[b]] != 0.0:
+                    anz = True
+        if not qnz:
+            continue
+        if not anz:
+            for a in range(k):
+                for b in range(k):
+                    out[mem[a], mem[b]] = T * W1[mem[a], mem[b]]
+            continue
+        Ab, Qb, Ob = ws[0], ws[1], ws[2]
+        for a in range(k):
+            for b in range(k):
+                Ab[a, b] = A[mem[a], mem[b]]
+                Qb[a, b] = W1[mem[a], mem[b]]
+        _van_loan_k(Ab, Qb, T, k, Ob, ws[3], ws[4], ws[5])
+        for a in range(k):
+            for b in range(k):
+                out[mem[a], mem[b]] = Ob[a, b]
+
+
+@njit(cache=True)
+def _van_loan_k(A: Array, W1: Array, T: float, n: int, out: Array, W2: Array, Phi: Array,
+                M: Array) -> None:
+    """Van Loan integral on the leading n×n block of the work arrays (W1: Q_c, destroyed)."""
     norm = 0.0
     for j in range(n):
         s = 0.0
@@ -72,11 +210,9 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
     while 2.0 * norm * h > 0.5 and k < 60:
         h *= 0.5
         k += 1
-    _series(A, W1, h, norm, out, W2)
+    _series(A, W1, h, norm, out, W2, n)
     if k > 0:
-        Phi = np.empty((n, n))
-        _expm_series(A, h, Phi, W2)
-        M = np.empty((n, n))
+        _expm_series(A, h, Phi, W2, M, n)
         for _ in range(k):
             # M = Φ Q ; Q ← Q + M Φᵀ ; Φ ← Φ Φ
             for i in range(n):
@@ -105,13 +241,14 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
 
 
 @njit(cache=True)
-def _expm_series(A: Array, h: float, E: Array, W: Array) -> None:
-    """``E = e^{Ah}`` by its Taylor series (for ‖A‖h ≤ 1/4)."""
-    n = A.shape[0]
-    term = np.eye(n)
+def _expm_series(A: Array, h: float, E: Array, W: Array, term: Array, n: int) -> None:
+    """``E = e^{Ah}`` by its Taylor series (for ‖A‖h ≤ 1/4), leading n×n blocks."""
     for i in range(n):
         for j in range(n):
-            E[i, j] = term[i, j]
+            term[i, j] = 0.0
+            E[i, j] = 0.0
+        term[i, i] = 1.0
+        E[i, i] = 1.0
     for k in range(1, 30):
         for i in range(n):
             for j in range(n):
@@ -132,9 +269,9 @@ def _expm_series(A: Array, h: float, E: Array, W: Array) -> None:
 
 
 @njit(cache=True)
-def _series(A: Array, W1: Array, T: float, norm: float, out: Array, W2: Array) -> None:
-    """Van Loan series ``Σ T^{k+1}/(k+1)! 𝓛ᵏ(Q_c)`` for Q_c in W1 (overwritten)."""
-    n = out.shape[0]
+def _series(A: Array, W1: Array, T: float, norm: float, out: Array, W2: Array,
+            n: int) -> None:
+    """Van Loan series ``Σ T^{k+1}/(k+1)! 𝓛ᵏ(Q_c)`` for Q_c in W1 (overwritten), n×n blocks."""
     # term_0 = T Qc; term_k = T/(k+1) 𝓛(term_{k−1})
     qmax = 0.0
     for i in range(n):

@@ -191,6 +191,68 @@ def test_compiled_process_noise_matches_model_Q() -> None:
                 np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
 
 
+
+def _into(fn, suffix: str):
+    import importlib
+
+    py = getattr(fn, "py_func", fn)
+    return getattr(importlib.import_module(py.__module__), py.__name__ + suffix, None)
+
+
+def test_in_place_kernels_equal_the_allocating_ones() -> None:
+    """Every ``*_into`` / ``*_F_into`` variant the generated loops call gives the same result."""
+    rng = np.random.default_rng(1)
+    checked = 0
+    motions = []
+    for spec in MODELS.values():
+        if spec.kind != "motion":
+            continue
+        try:
+            m = spec.default()
+        except Exception:
+            continue
+        motions.append(m)
+        k = m.kernels
+        for _ in range(3):
+            x = m.normalize(m.default_state() + 0.3 * rng.standard_normal(m.n))
+            u = rng.standard_normal(len(m.input_names))
+            w = 0.1 * rng.standard_normal(len(m.noise_names)) * rng.integers(0, 2)
+            T = float(rng.uniform(0.001, 0.3))
+            cases = ((k.f, "_into", (x, u, w, T, m.p)), (k.jac, "_F_into", (x, u, T, m.p)),
+                     (k.A, "_into", (x, u, m.p)), (k.Bw, "_into", (x, u, m.p)))
+            for fn, suf, args in cases:
+                g = _into(fn, suf)
+                if g is not None:
+                    r = fn(*args)
+                    r = r[0] if suf == "_F_into" else r
+                    out = np.full(r.shape, np.nan)
+                    g(*args, out)
+                    np.testing.assert_allclose(out, r, rtol=1e-13, atol=1e-13)
+                    checked += 1
+    for spec in MODELS.values():
+        if spec.kind == "motion":
+            continue
+        try:
+            s = spec.default()
+        except Exception:
+            continue
+        for m in motions:
+            try:
+                b = s.bind(m.state_names)
+            except Exception:
+                continue
+            x = m.normalize(m.default_state() + 0.3 * rng.standard_normal(m.n))
+            for fn in (s.kernels.h, s.kernels.H):
+                g = _into(fn, "_into")
+                if g is not None:
+                    r = fn(x, b.idx, b.p)
+                    out = np.full(r.shape, np.nan)
+                    g(x, b.idx, b.p, out)
+                    np.testing.assert_allclose(out, r, rtol=1e-12, atol=1e-12)
+                    checked += 1
+    assert checked >= 20
+
+
 # ------------------------------------------------------------------------------ consistency
 def _bounds(dof: int, runs: int) -> tuple[float, float]:
     return chi2.ppf(0.025, dof * runs) / runs, chi2.ppf(0.975, dof * runs) / runs

@@ -208,6 +208,64 @@ def ct_polar_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
     return F, G
 
 
+@njit(cache=True)
+def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
+    """``out = ct_polar_f(x, u, w, T, p)`` without allocating."""
+    v, h, om = x[2], x[3], x[4]
+    p0, p1, p2 = phi012(1j * om * T)
+    eh = cmath.exp(1j * h)
+    P = complex(x[0], x[1]) + v * T * eh * p0
+    P += eh * (w[0] * T * T * p1 + 1j * v * w[1] * T**3 / 2 * p2)
+    out[0] = P.real
+    out[1] = P.imag
+    out[2] = v + T * w[0]
+    out[3] = h + om * T + T * T / 2 * w[1]
+    out[4] = om + T * w[1]
+
+
+@njit(cache=True)
+def ct_polar_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
+    """``F = ct_polar_jac(x, u, T, p)[0]`` written into F (5×5)."""
+    v, h, om = x[2], x[3], x[4]
+    p0, p1, _ = phi012(1j * om * T)
+    eh = cmath.exp(1j * h)
+    for i in range(5):
+        for j in range(5):
+            F[i, j] = 0.0
+        F[i, i] = 1.0
+    c = T * eh * p0
+    F[0, 2], F[1, 2] = c.real, c.imag
+    c = 1j * v * T * eh * p0
+    F[0, 3], F[1, 3] = c.real, c.imag
+    c = v * eh * 1j * T * T * p1
+    F[0, 4], F[1, 4] = c.real, c.imag
+    F[3, 4] = T
+
+
+@njit(cache=True)
+def ct_polar_A_into(x: Array, u: Array, p: Array, A: Array) -> None:
+    """``A = ct_polar_A(x, u, p)`` written into A (5×5)."""
+    for i in range(5):
+        for j in range(5):
+            A[i, j] = 0.0
+    c, s = np.cos(x[3]), np.sin(x[3])
+    A[0, 2] = c
+    A[0, 3] = -x[2] * s
+    A[1, 2] = s
+    A[1, 3] = x[2] * c
+    A[3, 4] = 1.0
+
+
+@njit(cache=True)
+def ct_polar_Bw_into(x: Array, u: Array, p: Array, B: Array) -> None:
+    """``B = ct_polar_Bw(x, u, p)`` written into B (5×2)."""
+    for i in range(5):
+        for j in range(2):
+            B[i, j] = 0.0
+    B[2, 0] = 1.0
+    B[4, 1] = 1.0
+
+
 class CtPolar(MotionModel):
     """Coordinated turn, 2D world coordinates, polar velocity (exact, any ω incl. 0).
 

@@ -74,6 +74,53 @@ def odo_Bw(x: Array, u: Array, p: Array) -> Array:
     return B
 
 
+@njit(cache=True)
+def odo_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
+    """``out = odo_f(x, u, w, T, p)`` without allocating."""
+    v = u[0] + w[0]
+    r = u[1] + w[1]
+    p0, _, _ = phi012(1j * r * T)
+    P = complex(x[0], x[1]) + v * T * cmath.exp(1j * x[2]) * p0
+    out[0] = P.real
+    out[1] = P.imag
+    out[2] = x[2] + r * T
+
+
+@njit(cache=True)
+def odo_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
+    """``F = odo_jac(x, u, T, p)[0]`` written into F (3×3)."""
+    v, r = u[0], u[1]
+    p0, _, _ = phi012(1j * r * T)
+    e = cmath.exp(1j * x[2])
+    for i in range(3):
+        for j in range(3):
+            F[i, j] = 0.0
+        F[i, i] = 1.0
+    c = 1j * v * T * e * p0
+    F[0, 2], F[1, 2] = c.real, c.imag
+
+
+@njit(cache=True)
+def odo_A_into(x: Array, u: Array, p: Array, A: Array) -> None:
+    """``A = odo_A(x, u, p)`` written into A (3×3)."""
+    for i in range(3):
+        for j in range(3):
+            A[i, j] = 0.0
+    A[0, 2] = -u[0] * np.sin(x[2])
+    A[1, 2] = u[0] * np.cos(x[2])
+
+
+@njit(cache=True)
+def odo_Bw_into(x: Array, u: Array, p: Array, B: Array) -> None:
+    """``B = odo_Bw(x, u, p)`` written into B (3×2)."""
+    for i in range(3):
+        for j in range(2):
+            B[i, j] = 0.0
+    B[0, 0] = np.cos(x[2])
+    B[1, 0] = np.sin(x[2])
+    B[2, 1] = 1.0
+
+
 class Odometry(MotionModel):
     """Odometry / dead reckoning: (X, Y, ψ) driven by measured speed and yaw rate.
 

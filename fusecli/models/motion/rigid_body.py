@@ -9,6 +9,7 @@ body rates) the sign is ``+``: verified by integration against scipy's rotation 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from numba import njit
@@ -24,6 +25,7 @@ from fusecli.models.motion.quaternion import (
     qdi_f,
     qdi_jac,
 )
+from fusecli.models.rotation import _g, _sinc_half
 
 Array = np.ndarray
 
@@ -87,6 +89,127 @@ def rb_Bw(x: Array, u: Array, p: Array) -> Array:
     for i in range(9):
         B[13 + i, 3 + i] = 1.0
     return B
+
+
+# ------------------------------------------------------------------ in-place (allocation-free)
+
+
+@njit(cache=True)
+def _zero_w(w: Array) -> bool:
+    for i in range(w.shape[0]):  # noqa: SIM110 - a plain loop compiles best
+        if w[i] != 0.0:
+            return False
+    return True
+
+
+@njit(cache=True)
+def rb_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
+    """``out = rb_f(x, u, w, T, p)`` without allocating (fast path: zoh/rk4 excluded, w = 0).
+
+    Other cases (non-zero w, euler or rk4 quaternion step) fall back to ``rb_f``.
+    """
+    if p[0] > 0.5 or not _zero_w(w):
+        r = rb_f(x, u, w, T, p)
+        for i in range(22):
+            out[i] = r[i]
+        return
+    T2 = 0.5 * T * T
+    for k in range(3):
+        out[k] = x[k] + T * x[3 + k] + T2 * x[6 + k]
+        out[3 + k] = x[3 + k] + T * x[6 + k]
+        out[6 + k] = x[6 + k]
+    r0, r1, r2 = x[13] * T, x[14] * T, x[15] * T
+    a = 0.5 * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    sig = 0.5 * _sinc_half(a)
+    ew, ex, ey, ez = math.cos(a), sig * r0, sig * r1, sig * r2
+    qw, qx, qy, qz = x[9], x[10], x[11], x[12]
+    out[9] = qw * ew - qx * ex - qy * ey - qz * ez
+    out[10] = qw * ex + qx * ew + qy * ez - qz * ey
+    out[11] = qw * ey - qx * ez + qy * ew + qz * ex
+    out[12] = qw * ez + qx * ey - qy * ex + qz * ew
+    for i in range(13, 22):
+        out[i] = x[i]
+
+
+@njit(cache=True)
+def rb_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
+    """``F = rb_jac(x, u, T, p)[0]`` written into F (22×22) without allocating."""
+    if 0.5 < p[0] < 1.5:
+        Fr, _ = rb_jac(x, u, T, p)
+        for i in range(22):
+            for j in range(22):
+                F[i, j] = Fr[i, j]
+        return
+    for i in range(22):
+        for j in range(22):
+            F[i, j] = 0.0
+        F[i, i] = 1.0
+    T2 = 0.5 * T * T
+    for k in range(3):
+        F[k, 3 + k] = T
+        F[k, 6 + k] = T2
+        F[3 + k, 6 + k] = T
+    r0, r1, r2 = x[13] * T, x[14] * T, x[15] * T
+    a = 0.5 * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    sig = 0.5 * _sinc_half(a)
+    g8 = _g(a) / 8.0
+    ew, ex, ey, ez = math.cos(a), sig * r0, sig * r1, sig * r2
+    # quat_right(e)
+    F[9, 9], F[9, 10], F[9, 11], F[9, 12] = ew, -ex, -ey, -ez
+    F[10, 9], F[10, 10], F[10, 11], F[10, 12] = ex, ew, ez, -ey
+    F[11, 9], F[11, 10], F[11, 11], F[11, 12] = ey, -ez, ew, ex
+    F[12, 9], F[12, 10], F[12, 11], F[12, 12] = ez, ey, -ex, ew
+    # quat_left(q) @ quat_exp_jac(r) * T
+    qw, qx, qy, qz = x[9], x[10], x[11], x[12]
+    r = (r0, r1, r2)
+    for j in range(3):
+        rj = r[j]
+        j0 = -0.5 * sig * rj
+        j1 = g8 * r0 * rj
+        j2 = g8 * r1 * rj
+        j3 = g8 * r2 * rj
+        if j == 0:
+            j1 += sig
+        elif j == 1:
+            j2 += sig
+        else:
+            j3 += sig
+        F[9, 13 + j] = T * (qw * j0 - qx * j1 - qy * j2 - qz * j3)
+        F[10, 13 + j] = T * (qx * j0 + qw * j1 - qz * j2 + qy * j3)
+        F[11, 13 + j] = T * (qy * j0 + qz * j1 + qw * j2 - qx * j3)
+        F[12, 13 + j] = T * (qz * j0 - qy * j1 + qx * j2 + qw * j3)
+
+
+@njit(cache=True)
+def rb_A_into(x: Array, u: Array, p: Array, A: Array) -> None:
+    """``A = rb_A(x, u, p)`` written into A (22×22)."""
+    for i in range(22):
+        for j in range(22):
+            A[i, j] = 0.0
+    for i in range(6):
+        A[i, i + 3] = 1.0
+    wx, wy, wz = 0.5 * x[13], 0.5 * x[14], 0.5 * x[15]
+    A[9, 10], A[9, 11], A[9, 12] = -wx, -wy, -wz
+    A[10, 9], A[10, 11], A[10, 12] = wx, wz, -wy
+    A[11, 9], A[11, 10], A[11, 12] = wy, -wz, wx
+    A[12, 9], A[12, 10], A[12, 11] = wz, wy, -wx
+    qw, qx, qy, qz = 0.5 * x[9], 0.5 * x[10], 0.5 * x[11], 0.5 * x[12]
+    A[9, 13], A[9, 14], A[9, 15] = -qx, -qy, -qz
+    A[10, 13], A[10, 14], A[10, 15] = qw, -qz, qy
+    A[11, 13], A[11, 14], A[11, 15] = qz, qw, -qx
+    A[12, 13], A[12, 14], A[12, 15] = -qy, qx, qw
+
+
+@njit(cache=True)
+def rb_Bw_into(x: Array, u: Array, p: Array, B: Array) -> None:
+    """``B = rb_Bw(x, u, p)`` written into B (22×12)."""
+    for i in range(22):
+        for j in range(12):
+            B[i, j] = 0.0
+    for i in range(3):
+        B[6 + i, i] = 1.0
+    for i in range(9):
+        B[13 + i, 3 + i] = 1.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -134,6 +134,137 @@ def qnorm_H(x: Array, idx: Array, p: Array) -> Array:
     return H
 
 
+# ------------------------------------------------------------------ in-place (allocation-free)
+
+
+@njit(cache=True)
+def _dRt_v_into(q0: float, q1: float, q2: float, q3: float, v0: float, v1: float,
+                v2: float, H: Array, idx: Array) -> None:
+    """Add ``(∂R/∂q_j)ᵀ v`` to column idx[j] of H (j = 0..3), as ``_dq_block``."""
+    w, x, y, z = q0, q1, q2, q3
+    c = idx[0]
+    H[0, c] += 2.0 * (w * v0 + z * v1 - y * v2)
+    H[1, c] += 2.0 * (-z * v0 + w * v1 + x * v2)
+    H[2, c] += 2.0 * (y * v0 - x * v1 + w * v2)
+    c = idx[1]
+    H[0, c] += 2.0 * (x * v0 + y * v1 + z * v2)
+    H[1, c] += 2.0 * (y * v0 - x * v1 + w * v2)
+    H[2, c] += 2.0 * (z * v0 - w * v1 - x * v2)
+    c = idx[2]
+    H[0, c] += 2.0 * (-y * v0 + x * v1 - w * v2)
+    H[1, c] += 2.0 * (x * v0 + y * v1 + z * v2)
+    H[2, c] += 2.0 * (w * v0 + z * v1 - y * v2)
+    c = idx[3]
+    H[0, c] += 2.0 * (-z * v0 + w * v1 + x * v2)
+    H[1, c] += 2.0 * (-w * v0 - z * v1 + y * v2)
+    H[2, c] += 2.0 * (x * v0 + y * v1 + z * v2)
+
+
+@njit(cache=True)
+def _rt_v_into(w: float, x: float, y: float, z: float, v0: float, v1: float, v2: float,
+               out: Array) -> None:
+    """``out = R(q)ᵀ v`` (homogeneous R)."""
+    out[0] = (w * w + x * x - y * y - z * z) * v0 + 2 * (x * y + w * z) * v1 \
+        + 2 * (x * z - w * y) * v2
+    out[1] = 2 * (x * y - w * z) * v0 + (w * w - x * x + y * y - z * z) * v1 \
+        + 2 * (y * z + w * x) * v2
+    out[2] = 2 * (x * z + w * y) * v0 + 2 * (y * z - w * x) * v1 \
+        + (w * w - x * x - y * y + z * z) * v2
+
+
+@njit(cache=True)
+def acc_h_into(x: Array, idx: Array, p: Array, out: Array) -> None:
+    """``out = acc_h(x, idx, p)`` without allocating."""
+    w, qx, qy, qz = x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]]
+    v0 = x[idx[4]] if idx[4] >= 0 else 0.0
+    v1 = x[idx[5]] if idx[5] >= 0 else 0.0
+    v2 = (x[idx[6]] if idx[6] >= 0 else 0.0) + p[0]
+    _rt_v_into(w, qx, qy, qz, v0, v1, v2, out)
+    for i in range(3):
+        out[i] += x[idx[7 + i]] if idx[7 + i] >= 0 else p[1 + i]
+
+
+@njit(cache=True)
+def acc_H_into(x: Array, idx: Array, p: Array, H: Array) -> None:
+    """``H = acc_H(x, idx, p)`` written into H (3×n)."""
+    n = x.shape[0]
+    for i in range(3):
+        for j in range(n):
+            H[i, j] = 0.0
+    w, qx, qy, qz = x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]]
+    v0 = x[idx[4]] if idx[4] >= 0 else 0.0
+    v1 = x[idx[5]] if idx[5] >= 0 else 0.0
+    v2 = (x[idx[6]] if idx[6] >= 0 else 0.0) + p[0]
+    _dRt_v_into(w, qx, qy, qz, v0, v1, v2, H, idx)
+    # ∂(Rᵀ a)/∂a_i = column i of Rᵀ = row i of R
+    R00, R01, R02 = w * w + qx * qx - qy * qy - qz * qz, 2 * (qx * qy - w * qz), \
+        2 * (qx * qz + w * qy)
+    R10, R11, R12 = 2 * (qx * qy + w * qz), w * w - qx * qx + qy * qy - qz * qz, \
+        2 * (qy * qz - w * qx)
+    R20, R21, R22 = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), \
+        w * w - qx * qx - qy * qy + qz * qz
+    if idx[4] >= 0:
+        c = idx[4]
+        H[0, c] += R00
+        H[1, c] += R01
+        H[2, c] += R02
+    if idx[5] >= 0:
+        c = idx[5]
+        H[0, c] += R10
+        H[1, c] += R11
+        H[2, c] += R12
+    if idx[6] >= 0:
+        c = idx[6]
+        H[0, c] += R20
+        H[1, c] += R21
+        H[2, c] += R22
+    for i in range(3):
+        if idx[7 + i] >= 0:
+            H[i, idx[7 + i]] += 1.0
+
+
+@njit(cache=True)
+def mag_h_into(x: Array, idx: Array, p: Array, out: Array) -> None:
+    """``out = mag_h(x, idx, p)`` without allocating."""
+    _rt_v_into(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]], p[0], p[1], p[2], out)
+    for i in range(3):
+        out[i] += x[idx[4 + i]] if idx[4 + i] >= 0 else p[3 + i]
+
+
+@njit(cache=True)
+def mag_H_into(x: Array, idx: Array, p: Array, H: Array) -> None:
+    """``H = mag_H(x, idx, p)`` written into H (3×n)."""
+    n = x.shape[0]
+    for i in range(3):
+        for j in range(n):
+            H[i, j] = 0.0
+    _dRt_v_into(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]], p[0], p[1], p[2], H, idx)
+    for i in range(3):
+        if idx[4 + i] >= 0:
+            H[i, idx[4 + i]] += 1.0
+
+
+@njit(cache=True)
+def gyro_h_into(x: Array, idx: Array, p: Array, out: Array) -> None:
+    """``out = gyro_h(x, idx, p)`` without allocating."""
+    for i in range(3):
+        a = x[idx[i]] if idx[i] >= 0 else 0.0
+        b = x[idx[3 + i]] if idx[3 + i] >= 0 else p[i]
+        out[i] = a + b
+
+
+@njit(cache=True)
+def gyro_H_into(x: Array, idx: Array, p: Array, H: Array) -> None:
+    """``H = gyro_H(x, idx, p)`` written into H (3×n)."""
+    n = x.shape[0]
+    for i in range(3):
+        for j in range(n):
+            H[i, j] = 0.0
+        H[i, idx[i]] = 1.0
+        if idx[3 + i] >= 0:
+            H[i, idx[3 + i]] += 1.0
+
+
 @dataclasses.dataclass(frozen=True)
 class AccParams(SensorParams):
     """Parameters of ``accelerometer``."""
