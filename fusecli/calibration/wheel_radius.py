@@ -35,14 +35,12 @@ WGS84_E2 = 6.69437999014e-3
 
 
 def latlon_to_enu(lat_deg: np.ndarray, lon_deg: np.ndarray, lat0: float, lon0: float) -> np.ndarray:
-    """Local east/north metres about (lat0, lon0) by the WGS-84 tangent-plane approximation."""
-    phi0 = np.radians(lat0)
-    s2 = np.sin(phi0) ** 2
-    rn = WGS84_A / np.sqrt(1 - WGS84_E2 * s2)  # prime vertical radius
-    rm = rn * (1 - WGS84_E2) / (1 - WGS84_E2 * s2)  # meridian radius
-    e = np.radians(np.asarray(lon_deg) - lon0) * rn * np.cos(phi0)
-    n = np.radians(np.asarray(lat_deg) - lat0) * rm
-    return np.stack([e, n], axis=1)
+    """Local east/north metres about (lat0, lon0): WGS-84 → ECEF → ENU (the models' LocalENU)."""
+    from fusecli.models.sensors.gnss import LocalENU
+
+    lat = np.asarray(lat_deg, dtype=np.float64)
+    return LocalENU(float(lat0), float(lon0)).to_enu(lat, np.asarray(lon_deg, dtype=np.float64),
+                                                     np.zeros_like(lat))[:, :2]
 
 
 def changed_fixes(t_ns: np.ndarray, latlon: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

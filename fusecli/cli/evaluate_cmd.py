@@ -13,12 +13,19 @@ from fusecli.errors import InputError
 
 def load_trajectory(path: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
     """(t_ns, quaternion w x y z or None, position or None) from a TUM file or a fuse CSV."""
+    t, q, pos, _ = load_trajectory_columns(path)
+    return t, q, pos
+
+
+def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
+                                                np.ndarray | None, dict[str, np.ndarray]]:
+    """As ``load_trajectory``, plus all columns of a CSV (empty for TUM)."""
     p = Path(path)
     if p.suffix.lower() in (".tum", ".txt"):
         from fusecli.io.trajectory import read_tum
 
         t, pos, q = read_tum(p)
-        return t, q, pos
+        return t, q, pos, {}
     from fusecli.io.table import read_table
 
     table = read_table(p, str(p), int_columns=("t_ns",))
@@ -42,7 +49,7 @@ def load_trajectory(path: str) -> tuple[np.ndarray, np.ndarray | None, np.ndarra
     q = group(("qw", "qx", "qy", "qz"), ("ori_w", "ori_x", "ori_y", "ori_z"))
     pos = group(("x", "y", "z"), ("px", "py", "pz"), ("pos_x", "pos_y", "pos_z"),
                 ("px", "py"), ("x", "y"), ("pos_x", "pos_y"))
-    return t, q, pos
+    return t, q, pos, cols
     from fusecli.io.table import read_table
 
     table = read_table(p, str(p), int_columns=("t_ns",))
@@ -100,12 +107,9 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
     from fusecli.evaluate import score
 
     t, q, pos = load_trajectory(trajectory)
-    tr, qr, pr = load_trajectory(truth)
+    tr, qr, pr, cols = load_trajectory_columns(truth)
     moving = None
-    if not all_samples and Path(truth).suffix.lower() == ".csv":
-        from fusecli.io.table import read_table
-
-        cols = read_table(Path(truth), truth, int_columns=("t_ns",)).columns
+    if not all_samples:
         for name in ("moving", "moving_v"):
             if name in cols:
                 moving = np.nan_to_num(cols[name]) > 0.5

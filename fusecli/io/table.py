@@ -8,8 +8,10 @@ this sensor here" (empty) from a NaN written in the file.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,21 +49,21 @@ def read_bytes(path: str | Path, *, stdin: io.BufferedIOBase | None = None) -> t
         stream = stdin if stdin is not None else sys.stdin.buffer
         return stream.read(), "<stdin>"
     p = Path(path)
-    try:
+    with _explained(p):
         return p.read_bytes(), str(p)
-    except FileNotFoundError:
-        raise InputError("file not found", where=str(p), hint="check the path") from None
-    except IsADirectoryError:
-        raise InputError("is a directory, not a log file", where=str(p)) from None
-    except OSError as err:
-        raise InputError(f"cannot read: {err.strerror}", where=str(p)) from None
 
 
 def read_head(path: Path, size: int = 1 << 16) -> bytes:
     """The first ``size`` bytes of a file (for format detection), with read errors explained."""
+    with _explained(path), path.open("rb") as fh:
+        return fh.read(size)
+
+
+@contextlib.contextmanager
+def _explained(path: Path) -> Iterator[None]:
+    """Turn OS errors of reading ``path`` into InputErrors that name it and say what to do."""
     try:
-        with path.open("rb") as fh:
-            return fh.read(size)
+        yield
     except FileNotFoundError:
         raise InputError("file not found", where=str(path), hint="check the path") from None
     except IsADirectoryError:

@@ -210,12 +210,6 @@ def simulate_imu(
 def quat_error_angles(q_est: np.ndarray, q_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                      np.ndarray]:
     """Total, heading and inclination error [rad] of e = q_est ⊗ q_ref⁻¹ (world frame)."""
-    a = q_est
-    b = q_ref * np.array([1.0, -1.0, -1.0, -1.0])
-    w = a[:, 0] * b[:, 0] - a[:, 1] * b[:, 1] - a[:, 2] * b[:, 2] - a[:, 3] * b[:, 3]
-    z = a[:, 0] * b[:, 3] + a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1] + a[:, 3] * b[:, 0]
-    w = np.abs(w)
-    total = 2.0 * np.arccos(np.clip(w, 0.0, 1.0))
-    heading = 2.0 * np.arctan(np.abs(z / np.maximum(w, 1e-300)))
-    incl = 2.0 * np.arccos(np.clip(np.sqrt(w * w + z * z), 0.0, 1.0))
-    return total, heading, incl
+    from fusecli.evaluate import attitude_errors
+
+    return attitude_errors(q_est, q_ref)
