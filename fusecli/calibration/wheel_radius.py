@@ -30,9 +30,6 @@ from scipy.optimize import least_squares
 
 from fusecli.errors import InputError
 
-WGS84_A = 6378137.0
-WGS84_E2 = 6.69437999014e-3
-
 
 def latlon_to_enu(lat_deg: np.ndarray, lon_deg: np.ndarray, lat0: float, lon0: float) -> np.ndarray:
     """Local east/north metres about (lat0, lon0): WGS-84 → ECEF → ENU (the models' LocalENU)."""
