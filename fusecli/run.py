@@ -85,7 +85,8 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
     t0 = time.perf_counter()
     log = read_log(logs, mapping if mapping is not None else cfg.input)
     timings["read_s"] = time.perf_counter() - t0
-    say(f"read {', '.join(f'{k} {len(s)}' for k, s in log.items())}")
+    say(f"read {', '.join(f'{k} {len(s)}' for k, s in log.items())} "
+        f"({timings['read_s']:.1f} s)")
     t1 = time.perf_counter()
     calib = load_calibration_for(cfg, log, calibration, say)
     if calib is not None:
@@ -99,8 +100,11 @@ def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = Non
     cfg = _present_sensors(cfg, cal_log, log)
     t2 = time.perf_counter()
     engine = get_engine(cfg.model_name)
+    say(f"estimating: {cfg.model_name} with {cfg.filter.type}"
+        + (" + RTS smoother" if cfg.filter.smoother == "rts" else ""))
     result = engine(cfg, cal_log)
     timings["estimation_s"] = time.perf_counter() - t2
+    say(f"estimated {result.n} samples ({timings['estimation_s']:.1f} s)")
     result.raw, result.calibrated = log, cal_log if calib is not None else None
     if rests is not None:
         result.rests = [(int(a), int(b)) for a, b in rests.intervals_ns]

@@ -136,3 +136,16 @@ def test_ned_output_frame(tmp_path, repo):
     up_enu = r_enu.apply([0, 0, 1.0])
     up_ned = r_ned.apply([0, 0, 1.0])
     np.testing.assert_allclose(up_ned, up_enu[:, [1, 0, 2]] * [1, 1, -1], atol=1e-9)
+
+
+def test_calibrate_pipe_into_run(tmp_path, repo, shared_data):
+    log = shared_data / "sfapp/rotation.txt"
+    out = tmp_path / "o"
+    cmd = (f"{' '.join(FUSE)} calibrate {log} -o - | {' '.join(FUSE)} run "
+           f"{repo / 'configs/ahrs.yaml'} {log} --calibration - -o {out} --no-rerun -q")
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", cmd], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((out / "report.json").read_text())
+    assert report["calibration"]["gyr"]["offset"] != [0.0, 0.0, 0.0]
+    assert "mag" in report["calibration"]
