@@ -302,6 +302,11 @@ def detect_standstill(
     used = RestNoise(sg, sa, None if bg is None else np.asarray(bg, float), g_ref, source)
 
     tq = gyr[0] if gyr is not None else acc[0]  # type: ignore[index]
+    # evaluate the test ~8 times per window, not at every sample: the windowed statistic
+    # changes little between neighbours, and long high-rate logs get ~10× cheaper
+    if len(tq) > 1:
+        per_window = window_s / max(float(np.median(np.diff(tq[: 10_000]))) * 1e-9, 1e-9)
+        tq = tq[:: max(1, int(per_window // 8))]
     half = int(window_s * 0.5e9)
     stat = np.zeros(tq.shape)
     dof = np.zeros(tq.shape)

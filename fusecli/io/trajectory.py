@@ -43,25 +43,42 @@ def trajectory_table(result: RunResult) -> pa.Table:
 T_DIGITS, STATE_DIGITS, STD_DIGITS = 16, 12, 6
 
 
-def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes]) -> None:
-    """Write trajectory.csv to a path (atomically), to ``-`` (stdout) or to a binary stream."""
-    table = trajectory_table(result)
+def _columns(result: RunResult) -> list[tuple[str, np.ndarray, int]]:
+    """(name, values (N,), significant digits) of every trajectory.csv column after ``t``."""
+    cols = [(n, result.x[:, j], STATE_DIGITS) for j, n in enumerate(result.state_names)]
+    cols += [(f"std_{n}", result.std[:, j], STD_DIGITS) for j, n in enumerate(result.state_names)]
+    cols += [(n, v, STD_DIGITS if n.startswith("std_") else STATE_DIGITS)
+             for n, v in result.extra.items()]
+    return cols
+
+
+def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes],
+                         chunk_rows: int = 1 << 16) -> None:
+    """Write trajectory.csv to a path (atomically), to ``-`` (stdout) or to a binary stream.
+
+    Rows are formatted a block at a time straight from the result's arrays, so writing needs
+    no second copy of the trajectory in memory.
+    """
+    t = result.t_ns
+    use_ns = t.size and max(abs(int(t[0])), abs(int(t[-1]))) > _MAX_T_SECONDS * 1e9
 
     def write(fh: IO[bytes]) -> None:
-        fh.write((",".join(table.column_names) + "\n").encode())
-        if table.column_names[0] == "t_ns":  # epoch stamps: exact integers via pyarrow
+        if use_ns:  # epoch stamps: exact integers via pyarrow
+            table = trajectory_table(result)
+            fh.write((",".join(table.column_names) + "\n").encode())
             pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(
                 include_header=False, quoting_style="none", batch_size=1 << 16))
             return
         from fusecli.io.numfmt import format_rows
 
-        names = table.column_names
-        values = np.column_stack([table.column(c).to_numpy().astype(np.float64)
-                                  for c in names])
-        digits = [T_DIGITS] + [STD_DIGITS if c.startswith("std_") else STATE_DIGITS
-                               for c in names[1:]]
-        for chunk in format_rows(values, digits):
-            fh.write(chunk)
+        cols = _columns(result)
+        fh.write((",".join(["t", *(c[0] for c in cols)]) + "\n").encode())
+        digits = [T_DIGITS, *(c[2] for c in cols)]
+        for i in range(0, result.n, chunk_rows):
+            sl = slice(i, i + chunk_rows)
+            block = np.column_stack([t[sl] * 1e-9, *(c[1][sl] for c in cols)])
+            for chunk in format_rows(block, digits, chunk_rows=chunk_rows):
+                fh.write(chunk)
 
     if str(path) == "-":
         write(sys.stdout.buffer)
