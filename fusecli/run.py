@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import IO, Any
 
@@ -214,13 +215,20 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
         result = to_ned(result)
     written: dict[str, str] = {}
     t0 = time.perf_counter()
-    with Staging(out) as stage:
-        if cfg.output.csv:
-            write_trajectory_csv(result, stage.path("trajectory.csv"))
-            written["trajectory"] = str(out / "trajectory.csv")
-        if cfg.output.tum and (result.quaternion is not None or result.position is not None):
-            write_tum(result, stage.path("trajectory.tum"))
-            written["tum"] = str(out / "trajectory.tum")
+    with Staging(out) as stage, ThreadPoolExecutor(max_workers=1) as pool:
+        # text files are formatted by a compiled kernel that releases the GIL: write them in
+        # a thread while the recording is logged (two cores: ~the time of the slower one)
+        def text_files() -> None:
+            if cfg.output.csv:
+                write_trajectory_csv(result, stage.path("trajectory.csv"))
+            if has_pose:
+                write_tum(result, stage.path("trajectory.tum"))
+
+        has_pose = cfg.output.tum and (result.quaternion is not None
+                                       or result.position is not None)
+        for name in ("trajectory.csv",) * cfg.output.csv + ("trajectory.tum",) * has_pose:
+            stage.path(name)  # create the staged names before the thread uses them
+        text = pool.submit(text_files)
         if rerun and cfg.output.rerun:
             from fusecli.io.rerun_writer import write_recording
 
@@ -230,6 +238,11 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
             else:
                 stage.discard("recording.rrd")
                 result.warnings.append("RERUN=off is set: no recording.rrd written")
+        text.result()
+        if cfg.output.csv:
+            written["trajectory"] = str(out / "trajectory.csv")
+        if has_pose:
+            written["tum"] = str(out / "trajectory.tum")
         result.report["timings"]["write_s"] = time.perf_counter() - t0
         result.report["warnings"] = list(result.warnings)
         result.report["outputs"] = dict(written)

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _write_uint(buf: np.ndarray, pos: int, v: int, width: int) -> int:
     """Write the decimal digits of v ≥ 0, left-padded with zeros to ``width``; return new pos."""
     n = 1
@@ -39,7 +39,7 @@ _F10 = np.array([10.0**k for k in range(23)])  # exact in float64
 _I10 = np.array([10**k for k in range(19)], dtype=np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mantissa(x: float, e: int, digits: int) -> int:
     """round(x · 10^(digits − 1 − e)) with exact powers of ten (one rounding per factor)."""
     s = digits - 1 - e
@@ -52,7 +52,7 @@ def _mantissa(x: float, e: int, digits: int) -> int:
     return round(x * _F10[s]) if s >= 0 else round(x / _F10[-s])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _write_value(buf: np.ndarray, pos: int, x: float, digits: int, nan_empty: bool) -> int:
     if not math.isfinite(x):
         if math.isnan(x):
@@ -127,7 +127,7 @@ def _write_value(buf: np.ndarray, pos: int, x: float, digits: int, nan_empty: bo
     return pos
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _format(values: np.ndarray, digits: np.ndarray, sep: int, nan_empty: bool,
             buf: np.ndarray) -> int:
     pos = 0
