@@ -1,6 +1,6 @@
 """Speed of the generic filters, side by side in one process (run by hand, not in CI).
 
-    python benchmarks/bench_generic_filters.py [--quick]
+    python benchmarks/bench_generic_filters.py [--quick] [--repeats5]
 
 Prints samples/s (best of several repeats, compile excluded) for
 
@@ -15,6 +15,7 @@ start-up time of a second process (import + cached kernels + first filtered samp
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -26,14 +27,24 @@ from fusecli.filters.runner import run_filter
 from fusecli.filters.spec import FilterSpec, PFParams, SensorBinding
 from fusecli.models.registry import create_model
 
+CPU: dict[float, float] = {}
+
 
 def best(fn, repeats: int = 3) -> float:
-    """Best wall time of fn() over repeats."""
+    """Best wall time of fn() over repeats (the best CPU time is kept in ``CPU[wall]``).
+
+    The CPU time (``time.process_time``) is what the run costs on an idle core; on a loaded
+    machine it is the better estimate, so both are printed.
+    """
     out = np.inf
+    cpu = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         fn()
+        cpu = min(cpu, time.process_time() - c0)
         out = min(out, time.perf_counter() - t0)
+    CPU[out] = cpu
     return out
 
 
@@ -84,16 +95,22 @@ def numpy_ekf(m, sensor, t, Y, x0, P0) -> None:
         P = IKH @ P @ IKH.T + K @ R @ K.T
 
 
+LOAD = [0.0]
+
+
 def main() -> None:
     """Run all benchmarks and print the table."""
+    LOAD[0] = os.getloadavg()[0]
     quick = "--quick" in sys.argv
+    repeats = 5 if "--repeats5" in sys.argv else 3
     rows = []
     # --- rigid body EKF
     n = 20_000 if quick else 100_000
     m, log, b, x0, P0 = rigid_body_case(n)
     run_filter(log, m, b, FilterSpec(), x0, P0)  # compile / load
-    dt = best(lambda: run_filter(log, m, b, FilterSpec(), x0, P0))
-    rows.append(("rigid_body EKF (22 states, acc+gyro per sample)", n / dt, "samples/s"))
+    dt = best(lambda: run_filter(log, m, b, FilterSpec(), x0, P0), repeats)
+    rows.append(("rigid_body EKF (22 states, acc+gyro per sample)", n / dt, "samples/s",
+                 n / CPU[dt]))
     # --- CT UKF and EKF
     n = 50_000 if quick else 200_000
     m, log, b, x0, Y, t = ct_case(n)
@@ -101,15 +118,17 @@ def main() -> None:
     for kind in ("ukf", "ekf"):
         spec = FilterSpec(type=kind)
         run_filter(log, m, b, spec, x0, P0)
-        dt = best(lambda spec=spec: run_filter(log, m, b, spec, x0, P0))
-        rows.append((f"ct_polar {kind.upper()} (gnss update per sample)", n / dt, "updates/s"))
+        dt = best(lambda spec=spec: run_filter(log, m, b, spec, x0, P0), repeats)
+        rows.append((f"ct_polar {kind.upper()} (gnss update per sample)", n / dt, "updates/s",
+                     n / CPU[dt]))
     ukf_rate = rows[1][1]
     ekf_rate = rows[2][1]
     gb = b[0].sensor.bind(m.state_names)
     k = 2000
     dt = best(lambda: numpy_ekf(m, gb, t[:k], Y[:k], x0, P0), 1)
     np_rate = k / dt
-    rows.append(("ct_polar EKF, plain numpy per-sample Python loop", np_rate, "updates/s"))
+    rows.append(("ct_polar EKF, plain numpy per-sample Python loop", np_rate, "updates/s",
+                 k / CPU[dt]))
     try:
         from filterpy.kalman import (
             ExtendedKalmanFilter,
@@ -131,7 +150,8 @@ def main() -> None:
                 ekf.update(Y[kk], HJacobian=gb.H, Hx=gb.h)
 
         dt = best(fp_ekf, 1)
-        rows.append(("ct_polar filterpy ExtendedKalmanFilter loop", k / dt, "updates/s"))
+        rows.append(("ct_polar filterpy ExtendedKalmanFilter loop", k / dt, "updates/s",
+                     k / CPU[dt]))
         pts = MerweScaledSigmaPoints(5, alpha=1.0, beta=2.0, kappa=0.0)
         ukf = UnscentedKalmanFilter(5, 2, T0, hx=gb.h,
                                     fx=lambda x, dt: m.f(x, None, None, dt), points=pts)
@@ -144,7 +164,8 @@ def main() -> None:
 
         dt = best(fp_ukf, 1)
         fp_ukf_rate = k / dt
-        rows.append(("ct_polar filterpy UnscentedKalmanFilter loop", fp_ukf_rate, "updates/s"))
+        rows.append(("ct_polar filterpy UnscentedKalmanFilter loop", fp_ukf_rate, "updates/s",
+                     k / CPU[dt]))
     except ImportError:
         fp_ukf_rate = np.nan
     # --- PF
@@ -159,8 +180,9 @@ def main() -> None:
     pb = [SensorBinding("u", role="input"), SensorBinding("gnss", sensor=g)]
     spec = FilterSpec(type="pf", pf=PFParams(n_particles=1000))
     run_filter(plog, mo, pb, spec, np.zeros(3), np.eye(3) * 0.01)
-    dt = best(lambda: run_filter(plog, mo, pb, spec, np.zeros(3), np.eye(3) * 0.01))
-    rows.append(("odometry PF, 1000 particles (input + gnss update)", n / dt, "updates/s"))
+    dt = best(lambda: run_filter(plog, mo, pb, spec, np.zeros(3), np.eye(3) * 0.01), repeats)
+    rows.append(("odometry PF, 1000 particles (input + gnss update)", n / dt, "updates/s",
+                 n / CPU[dt]))
     # --- second process
     code = ("import time; t0 = time.perf_counter(); import numpy as np; "
             "from fusecli.filters import testing; from fusecli.filters.runner import run_filter;"
@@ -176,9 +198,10 @@ def main() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     wall = time.perf_counter() - t0
-    print(f"{'test':58s} {'rate':>12s}")
-    for name, rate, unit in rows:
-        print(f"{name:58s} {rate:12,.0f} {unit}")
+    print(f"load average before the run: {LOAD[0]:.2f}; best of {repeats} (Python loops: 1)")
+    print(f"{'test':58s} {'rate (wall)':>12s} {'':9s} {'rate (CPU)':>12s}")
+    for name, rate, unit, cpu_rate in rows:
+        print(f"{name:58s} {rate:12,.0f} {unit:9s} {cpu_rate:12,.0f}")
     print(f"ratio ct EKF compiled / plain numpy loop      {ekf_rate / np_rate:8.0f}x")
     print(f"ratio ct UKF compiled / filterpy UKF loop      {ukf_rate / fp_ukf_rate:8.0f}x")
     print(f"second process: filter done {float(out.stdout.strip()):.2f} s after start of "

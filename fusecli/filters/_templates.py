@@ -219,8 +219,13 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     qst = np.zeros(2)
     needF = qmeth == 1
     needA = qmeth == 2 or (route == 1 and needF)
-    _pf.moments(X, logw, xm, Pm)
+    wl = np.empty(npart)
+    _pf.exp_weights(logw, wl)
+    _pf.moments_w(X, wl, xm, Pm)
+    Zf = np.empty(npart * n)
+    pw = np.zeros((2 * max(ints[9], 1) + 3, max(ints[9], 1)))
     for e in range(e0, e1):
+
         t = ev_t[e]
         dt = (t - t_last[0]) * 1e-9
         flag = 0
@@ -235,7 +240,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 {noise}
                 _pf.chol_psd(Qf, W2)
 {fprop}
-                _pf.moments(X, logw, xm, Pm)
+                _pf.moments_w(X, wl, xm, Pm)
             t_last[0] = t
         s = ev_s[e]
         if s >= 0:
@@ -250,19 +255,19 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 kid, li, lp = ints[11 + 3 * s], ints[12 + 3 * s], ints[13 + 3 * s]
 {dispatch}
                 _pf.gauss_loglik(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], lik, tmp)
-                nis = _pf.nis(Yh[:, :m], logw, ev_y[e, :m], R[s, :m, :m])
+                nis = _pf.nis_w(Yh[:, :m], wl, ev_y[e, :m], R[s, :m, :m], pw)
                 ev_nis[e] = nis
                 if thr[s] > 0.0 and nis > thr[s]:
                     flag |= _lp.REJECTED
                 else:
                     flag |= _lp.UPDATED
-                    ess = _pf.reweight(logw, lik)
+                    ess = _pf.reweight_w(logw, lik, wl)
                     ev_ess[e] = ess
                     if ess < ess_thr * npart:
                         flag |= _lp.RESAMPLED
-                        _pf.resample(resampling, logw, rng, idx, tmp)
-                        _pf.take(X, idx, Xb, logw)
-                    _pf.moments(X, logw, xm, Pm)
+                        _pf.resample_w(resampling, logw, wl, rng, idx, tmp)
+                        _pf.take_w(X, idx, Xb, logw, wl)
+                    _pf.moments_w(X, wl, xm, Pm)
                 if not (_la.all_finite(xm) and _la.diag_ok(Pm)):
                     return e, _lp.ERR_NONFINITE
         else:

@@ -68,9 +68,9 @@ SensorSet = tuple[Callable[..., object], Callable[..., object]]
 _FPROP = {
     "ekf": ("{f(x, xn)}", 16),
     "ukf": ("for i in range(ns):\n{ind}        {f(chi[i], chin[i])}", 20),
-    "pf": ("for i in range(npart):\n{ind}        _pf.randn(rng, z)\n"
+    "pf": ("_pf.randn_zig(rng, Zf)\n{ind}    for i in range(npart):\n"
            "{ind}        {f(X[i], xn)}\n"
-           "{ind}        _pf.add_noise(xn, W2, z, X[i])", 16),
+           "{ind}        _pf.add_noise(xn, W2, Zf[i * n:(i + 1) * n], X[i])", 16),
 }
 
 

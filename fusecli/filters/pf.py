@@ -13,7 +13,14 @@ update: ``log wᵢ += −½ (y − h(Xᵢ))ᵀ R⁻¹ (y − h(Xᵢ))``, normali
 NIS of a particle update uses the predicted measurement moments
 ``ȳ = Σ wᵢ h(Xᵢ)``, ``S = Σ wᵢ (h(Xᵢ) − ȳ)(h(Xᵢ) − ȳ)ᵀ + R``. Random numbers come from a
 SplitMix64 generator whose state (one uint64) is part of the filter state, so a run can be
-saved and resumed bit-identically; Gaussians by Box–Muller.
+saved and resumed bit-identically; Gaussians by Box–Muller (``randn``) or, in the compiled
+loop, by the Marsaglia–Tsang ziggurat (``randn_zig``: one 64-bit draw per sample in 98.8 % of
+cases, no transcendental function), drawn for the whole particle set at once.
+
+Inside the loop the normalised weights are also kept linear, ``wᵢ = exp(log wᵢ)`` (recomputed
+only when the log-weights change, so a resumed run sees the same bits); moments, NIS and
+resampling use them without further exp calls. Systematic and stratified resampling are one
+O(N) merge of the cumulative weights with the sorted points.
 """
 
 from __future__ import annotations
@@ -30,6 +37,34 @@ Array = np.ndarray
 RESAMPLING = {"systematic": 0, "stratified": 1, "residual": 2, "multinomial": 3}
 
 _GOLD = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _zig_tables() -> tuple[Array, Array, Array]:
+    """Ziggurat tables (128 layers; Marsaglia & Tsang 2000) on a 2³¹ integer scale."""
+    m1 = 2147483648.0
+    dn = tn = 3.442619855899
+    vn = 9.91256303526217e-3
+    kn = np.zeros(128)
+    wn = np.zeros(128)
+    fn = np.zeros(128)
+    q = vn / math.exp(-0.5 * dn * dn)
+    kn[0] = (dn / q) * m1
+    kn[1] = 0.0
+    wn[0] = q / m1
+    wn[127] = dn / m1
+    fn[0] = 1.0
+    fn[127] = math.exp(-0.5 * dn * dn)
+    for i in range(126, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(vn / dn + math.exp(-0.5 * dn * dn)))
+        kn[i + 1] = (dn / tn) * m1
+        tn = dn
+        fn[i] = math.exp(-0.5 * dn * dn)
+        wn[i] = dn / m1
+    return kn, wn, fn
+
+
+_ZK, _ZW, _ZF = _zig_tables()
+_ZR = 3.442619855899
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 
@@ -63,6 +98,152 @@ def randn(rng: Array, z: Array) -> None:
         if i + 1 < n:
             z[i + 1] = r * math.sin(2.0 * math.pi * u2)
         i += 2
+
+
+@njit(cache=True)
+def _zig_one(rng: Array) -> float:
+    """One standard normal by the ziggurat (layer from the low 7 bits, value from the top 32)."""
+    while True:
+        r = next_u64(rng)
+        iz = int(r & np.uint64(127))
+        hz = float(np.int64(r >> np.uint64(32)) - 2147483648)
+        if abs(hz) < _ZK[iz]:
+            return hz * _ZW[iz]
+        x = hz * _ZW[iz]
+        if iz == 0:
+            while True:
+                xx = -math.log(1.0 - uniform(rng)) * (1.0 / _ZR)
+                yy = -math.log(1.0 - uniform(rng))
+                if yy + yy >= xx * xx:
+                    break
+            return _ZR + xx if hz > 0 else -_ZR - xx
+        if _ZF[iz] + uniform(rng) * (_ZF[iz - 1] - _ZF[iz]) < math.exp(-0.5 * x * x):
+            return x
+
+
+@njit(cache=True)
+def randn_zig(rng: Array, z: Array) -> None:
+    """Fill the 1-D array z with standard normal samples (ziggurat)."""
+    for i in range(z.shape[0]):
+        z[i] = _zig_one(rng)
+
+
+@njit(cache=True)
+def exp_weights(logw: Array, w: Array) -> None:
+    """``w = exp(logw)`` (the linear weights the loop keeps next to the log-weights)."""
+    for i in range(logw.shape[0]):
+        w[i] = math.exp(logw[i])
+
+
+@njit(cache=True)
+def reweight_w(logw: Array, lik: Array, w: Array) -> float:
+    """``log w += lik``, normalise, refresh the linear weights; returns the ESS."""
+    npart = logw.shape[0]
+    mx = -np.inf
+    for i in range(npart):
+        v = logw[i] + lik[i]
+        logw[i] = v
+        mx = max(mx, v)
+    s = 0.0
+    for i in range(npart):
+        s += math.exp(logw[i] - mx)
+    c = mx + math.log(s)
+    s2 = 0.0
+    for i in range(npart):
+        v = logw[i] - c
+        logw[i] = v
+        wi = math.exp(v)
+        w[i] = wi
+        s2 += wi * wi
+    return 1.0 / s2
+
+
+@njit(cache=True)
+def moments_w(X: Array, w: Array, xm: Array, Pm: Array) -> None:
+    """Weighted mean and covariance in one pass (deviations from the first particle)."""
+    npart, n = X.shape
+    for a in range(n):
+        xm[a] = 0.0
+        for b in range(n):
+            Pm[a, b] = 0.0
+    sw = 0.0
+    for i in range(npart):
+        wi = w[i]
+        sw += wi
+        for a in range(n):
+            da = X[i, a] - X[0, a]
+            xm[a] += wi * da
+            wda = wi * da
+            for b in range(a, n):
+                Pm[a, b] += wda * (X[i, b] - X[0, b])
+    inv = 1.0 / sw
+    for a in range(n):
+        xm[a] *= inv
+    for a in range(n):
+        for b in range(a, n):
+            v = Pm[a, b] * inv - xm[a] * xm[b]
+            Pm[a, b] = v
+            Pm[b, a] = v
+    for a in range(n):
+        xm[a] += X[0, a]
+
+
+@njit(cache=True)
+def nis_w(Yh: Array, w: Array, y: Array, R: Array, W: Array) -> float:
+    """``nis`` with linear weights and a work array W (≥ 2m + 3 rows, ≥ m columns)."""
+    npart, m = Yh.shape
+    S = W[0:m, 0:m]
+    L = W[m:2 * m, 0:m]
+    yb = W[2 * m, 0:m]
+    v = W[2 * m + 1, 0:m]
+    t = W[2 * m + 2, 0:m]
+    for a in range(m):
+        yb[a] = 0.0
+        for b in range(m):
+            S[a, b] = R[a, b]
+    for i in range(npart):
+        wi = w[i]
+        for a in range(m):
+            yb[a] += wi * Yh[i, a]
+    for i in range(npart):
+        wi = w[i]
+        for a in range(m):
+            da = wi * (Yh[i, a] - yb[a])
+            for b in range(m):
+                S[a, b] += da * (Yh[i, b] - yb[b])
+    if not chol(S, L):
+        return np.nan
+    for a in range(m):
+        v[a] = y[a] - yb[a]
+    return chol_quad(L, v, t)
+
+
+@njit(cache=True)
+def resample_w(method: int, logw: Array, w: Array, rng: Array, idx: Array,
+               cdf: Array) -> None:
+    """``resample`` from the linear weights: systematic / stratified as one O(N) merge."""
+    npart = w.shape[0]
+    if method > 1:
+        resample(method, logw, rng, idx, cdf)
+        return
+    s = 0.0
+    for i in range(npart):
+        s += w[i]
+        cdf[i] = s
+    u0 = uniform(rng) if method == 0 else 0.0
+    i = 0
+    for j in range(npart):
+        pt = (j + (u0 if method == 0 else uniform(rng))) / npart
+        while i < npart - 1 and cdf[i] <= pt:
+            i += 1
+        idx[j] = i
+
+
+@njit(cache=True)
+def take_w(X: Array, idx: Array, Xb: Array, logw: Array, w: Array) -> None:
+    """``take`` and the matching linear weights."""
+    take(X, idx, Xb, logw)
+    exp_weights(logw, w)
 
 
 @njit(cache=True)

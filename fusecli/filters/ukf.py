@@ -79,8 +79,16 @@ def sigma_points(x: Array, P: Array, qs: int, gamma: float, chi: Array, L: Array
 def mean_cov(chin: Array, wm: Array, wc: Array, qs: int, xmean: Array, Pn: Array,
              Dn: Array) -> None:
     """Weighted mean on the manifold and covariance of propagated points; Dn = χᵢ ⊖ x̄."""
+    mean_cov_ws(chin, wm, wc, qs, xmean, Pn, Dn, np.zeros(Dn.shape[1]))
+
+
+@njit(cache=True)
+def mean_cov_ws(chin: Array, wm: Array, wc: Array, qs: int, xmean: Array, Pn: Array,
+                Dn: Array, dbar: Array) -> None:
+    """``mean_cov`` with the work vector dbar (n_e) supplied."""
     ns, ne = Dn.shape
-    dbar = np.zeros(ne)
+    for j in range(ne):
+        dbar[j] = 0.0
     for k in range(ns):
         boxminus(chin[k], chin[0], qs, Dn[k])
         for j in range(ne):
@@ -132,7 +140,9 @@ def ukf_update(x: Array, P: Array, y: Array, Y: Array, D0: Array, wm: Array, wc:
     nu = W[2 * ne + 2 * m, 0:m]
     tmp = W[2 * ne + 2 * m + 1, 0:m]
     d = W[2 * ne + 2 * m + 2, 0:ne]
-    ybar = np.zeros(m)
+    ybar = W[2 * ne + 2 * m + 2, 0:m]   # shares d's row: ybar is dead once ν is formed
+    for a in range(m):
+        ybar[a] = 0.0
     for k in range(ns):
         for a in range(m):
             ybar[a] += wm[k] * Y[k, a]
@@ -156,16 +166,22 @@ def ukf_update(x: Array, P: Array, y: Array, Y: Array, D0: Array, wm: Array, wc:
     nis = chol_quad(L, nu, tmp)
     if thr > 0.0 and nis > thr:
         return 1, nis
-    KT = np.empty((m, ne))
-    for a in range(m):
-        for i in range(ne):
-            KT[a, i] = C[i, a]
-    chol_solve(L, KT, KT)
+    # Kt[i] = S⁻¹ C[i] (forward and back substitution per row)
+    for i in range(ne):
+        for a in range(m):
+            v = C[i, a]
+            for b in range(a):
+                v -= L[a, b] * Kt[i, b]
+            Kt[i, a] = v / L[a, a]
+        for a in range(m - 1, -1, -1):
+            v = Kt[i, a]
+            for b in range(a + 1, m):
+                v -= L[b, a] * Kt[i, b]
+            Kt[i, a] = v / L[a, a]
     for i in range(ne):
         s = 0.0
         for a in range(m):
-            Kt[i, a] = KT[a, i]
-            s += KT[a, i] * nu[a]
+            s += Kt[i, a] * nu[a]
         d[i] = s
     boxplus(x, d, qs, xtmp)
     copy1(x, xtmp)
@@ -186,7 +202,7 @@ def ukf_predict(x: Array, P: Array, chin: Array, wm: Array, wc: Array, qs: int, 
                 xm: Array, Pn: Array, Qe: Array, Fne: Array, Ene: Array, C: Array,
                 tmp: Array) -> bool:
     """Finish the UKF time update from the propagated sigma points ``chin``; False if bad."""
-    mean_cov(chin, wm, wc, qs, xm, Pn, Dn)
+    mean_cov_ws(chin, wm, wc, qs, xm, Pn, Dn, tmp[0])
     cov_to_err(Qf, xm, qs, Fne, Ene, Qe)
     if smooth:
         transition(D0, Dn, wc, P, L, Pn, Phi, C, tmp)

@@ -242,3 +242,32 @@ def phi012(z: complex) -> tuple[complex, complex, complex]:
     p1 = (e * (z - 1.0) + 1.0) / (z * z)
     p2 = (e * (z * z - 2.0 * z + 2.0) - 2.0) / (z * z * z)
     return p0, p1, p2
+
+
+@njit(cache=True)
+def phi012_fast(z: complex) -> tuple[complex, complex, complex]:
+    """``phi012`` with the series stopped once its terms fall below 1e-18 (real arithmetic).
+
+    Same values as ``phi012`` to rounding (|z| < 1 needs ~|log 1e-18 / log|z|| terms instead
+    of 30; for z → 0 one term); the closed form for |z| ≥ 1 is the same.
+    """
+    if abs(z) < 1.0:
+        a = z.real
+        b = z.imag
+        tr, ti = 1.0, 0.0
+        p0r = p0i = p1r = p1i = p2r = p2i = 0.0
+        for n in range(30):
+            c0 = 1.0 / (n + 1)
+            c1 = 1.0 / (n + 2)
+            c2 = 1.0 / (n + 3)
+            p0r += tr * c0
+            p0i += ti * c0
+            p1r += tr * c1
+            p1i += ti * c1
+            p2r += tr * c2
+            p2i += ti * c2
+            tr, ti = (tr * a - ti * b) * c0, (tr * b + ti * a) * c0
+            if abs(tr) + abs(ti) < 1e-18:
+                break
+        return complex(p0r, p0i), complex(p1r, p1i), complex(p2r, p2i)
+    return phi012(z)

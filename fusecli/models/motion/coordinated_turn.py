@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 from fusecli.models.base import MotionKernels, MotionModel
-from fusecli.models.sampling import phi012
+from fusecli.models.sampling import phi012, phi012_fast
 
 Array = np.ndarray
 
@@ -212,7 +212,7 @@ def ct_polar_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
 def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
     """``out = ct_polar_f(x, u, w, T, p)`` without allocating."""
     v, h, om = x[2], x[3], x[4]
-    p0, p1, p2 = phi012(1j * om * T)
+    p0, p1, p2 = phi012_fast(1j * om * T)
     eh = cmath.exp(1j * h)
     P = complex(x[0], x[1]) + v * T * eh * p0
     P += eh * (w[0] * T * T * p1 + 1j * v * w[1] * T**3 / 2 * p2)
@@ -227,7 +227,7 @@ def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array
 def ct_polar_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
     """``F = ct_polar_jac(x, u, T, p)[0]`` written into F (5×5)."""
     v, h, om = x[2], x[3], x[4]
-    p0, p1, _ = phi012(1j * om * T)
+    p0, p1, _ = phi012_fast(1j * om * T)
     eh = cmath.exp(1j * h)
     for i in range(5):
         for j in range(5):

@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from fusecli.models.base import MotionKernels, MotionModel
-from fusecli.models.sampling import phi012
+from fusecli.models.sampling import phi012, phi012_fast
 
 Array = np.ndarray
 
@@ -79,7 +79,7 @@ def odo_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> 
     """``out = odo_f(x, u, w, T, p)`` without allocating."""
     v = u[0] + w[0]
     r = u[1] + w[1]
-    p0, _, _ = phi012(1j * r * T)
+    p0, _, _ = phi012_fast(1j * r * T)
     P = complex(x[0], x[1]) + v * T * cmath.exp(1j * x[2]) * p0
     out[0] = P.real
     out[1] = P.imag
@@ -90,7 +90,7 @@ def odo_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> 
 def odo_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
     """``F = odo_jac(x, u, T, p)[0]`` written into F (3×3)."""
     v, r = u[0], u[1]
-    p0, _, _ = phi012(1j * r * T)
+    p0, _, _ = phi012_fast(1j * r * T)
     e = cmath.exp(1j * x[2])
     for i in range(3):
         for j in range(3):
