@@ -105,7 +105,7 @@ STATUS_ACC = 2
 STATUS_MAG = 3
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def quat_to_rot(st: np.ndarray, o: int, W: np.ndarray) -> None:
     """Write the body-to-world rotation matrix of quaternion st[o:o+4] into W[0:9]."""
     w = st[o]
@@ -123,7 +123,7 @@ def quat_to_rot(st: np.ndarray, o: int, W: np.ndarray) -> None:
     W[8] = 1.0 - 2.0 * (x * x + y * y)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def quat_normalize(st: np.ndarray, o: int) -> None:
     """Normalise st[o:o+4] in place (one Newton step of 1/sqrt when already near unit)."""
     n2 = st[o] ** 2 + st[o + 1] ** 2 + st[o + 2] ** 2 + st[o + 3] ** 2
@@ -136,7 +136,7 @@ def quat_normalize(st: np.ndarray, o: int) -> None:
     st[o + 3] *= inv
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def exp_coeffs(a2: float) -> tuple[float, float]:
     """(cos(a/2), sin(a/2)/a) for a^2 = a2; Taylor to a^8 below a = 0.1 (exact to double)."""
     if a2 < 0.01:
@@ -149,7 +149,7 @@ def exp_coeffs(a2: float) -> tuple[float, float]:
     return math.cos(0.5 * a), math.sin(0.5 * a) / a
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def quat_mul_right_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
     """q <- q ⊗ Exp(v) (rotation vector v in the body frame), closed form stable as |v|->0."""
     c, s = exp_coeffs(vx * vx + vy * vy + vz * vz)
@@ -167,7 +167,7 @@ def quat_mul_right_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) 
     quat_normalize(st, o)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def quat_mul_left_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -> None:
     """q <- Exp(v) ⊗ q (rotation vector v in the world frame), closed form stable as |v|->0."""
     c, s = exp_coeffs(vx * vx + vy * vy + vz * vz)
@@ -185,7 +185,7 @@ def quat_mul_left_exp(st: np.ndarray, o: int, vx: float, vy: float, vz: float) -
     quat_normalize(st, o)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: float, w2: float,
               dt: float) -> None:
     """Time update over dt [s] with gyro rate w (held over the interval), nominal and P."""
@@ -296,7 +296,7 @@ def propagate(st: np.ndarray, W: np.ndarray, co: np.ndarray, w0: float, w1: floa
                        (w2 - st[ST_B + 2]) * dt)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def inv3_sym_quad(s00: float, s01: float, s02: float, s11: float, s12: float, s22: float,
                   r0: float, r1: float, r2: float) -> float:
     """r^T S^-1 r for a symmetric 3x3 S by the closed-form (adjugate) inverse."""
@@ -311,7 +311,90 @@ def inv3_sym_quad(s00: float, s01: float, s02: float, s11: float, s12: float, s2
             + r2 * (k02 * r0 + k12 * r1 + k22 * r2)) / det
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def joseph6(st: np.ndarray, W: np.ndarray, u0: float, u1: float, u2: float, u3: float,
+            u4: float, u5: float, k0: float, k1: float, k2: float, k3: float, k4: float,
+            k5: float, s: float, re: float) -> None:
+    """P <- P - K u^T - u K^T + s K K^T (Joseph form for a scalar measurement with P h^T = u,
+    innovation variance s and any gain K; symmetric by construction), W_DX += K re.
+
+    Unrolled over the 21 upper-triangle entries with u and K in registers (no reloads through
+    possibly aliasing arrays). Entry (i, j): ((P_ij - k_i u_j) - u_i k_j) + (s k_i) k_j, the
+    evaluation order of the former loop form (bit-identical).
+    """
+    p = ST_P
+    sk0 = s * k0
+    sk1 = s * k1
+    sk2 = s * k2
+    sk3 = s * k3
+    sk4 = s * k4
+    sk5 = s * k5
+    v = st[p + 0] - k0 * u0 - u0 * k0 + sk0 * k0
+    st[p + 0] = v
+    v = st[p + 1] - k0 * u1 - u0 * k1 + sk0 * k1
+    st[p + 1] = v
+    st[p + 6] = v
+    v = st[p + 2] - k0 * u2 - u0 * k2 + sk0 * k2
+    st[p + 2] = v
+    st[p + 12] = v
+    v = st[p + 3] - k0 * u3 - u0 * k3 + sk0 * k3
+    st[p + 3] = v
+    st[p + 18] = v
+    v = st[p + 4] - k0 * u4 - u0 * k4 + sk0 * k4
+    st[p + 4] = v
+    st[p + 24] = v
+    v = st[p + 5] - k0 * u5 - u0 * k5 + sk0 * k5
+    st[p + 5] = v
+    st[p + 30] = v
+    v = st[p + 7] - k1 * u1 - u1 * k1 + sk1 * k1
+    st[p + 7] = v
+    v = st[p + 8] - k1 * u2 - u1 * k2 + sk1 * k2
+    st[p + 8] = v
+    st[p + 13] = v
+    v = st[p + 9] - k1 * u3 - u1 * k3 + sk1 * k3
+    st[p + 9] = v
+    st[p + 19] = v
+    v = st[p + 10] - k1 * u4 - u1 * k4 + sk1 * k4
+    st[p + 10] = v
+    st[p + 25] = v
+    v = st[p + 11] - k1 * u5 - u1 * k5 + sk1 * k5
+    st[p + 11] = v
+    st[p + 31] = v
+    v = st[p + 14] - k2 * u2 - u2 * k2 + sk2 * k2
+    st[p + 14] = v
+    v = st[p + 15] - k2 * u3 - u2 * k3 + sk2 * k3
+    st[p + 15] = v
+    st[p + 20] = v
+    v = st[p + 16] - k2 * u4 - u2 * k4 + sk2 * k4
+    st[p + 16] = v
+    st[p + 26] = v
+    v = st[p + 17] - k2 * u5 - u2 * k5 + sk2 * k5
+    st[p + 17] = v
+    st[p + 32] = v
+    v = st[p + 21] - k3 * u3 - u3 * k3 + sk3 * k3
+    st[p + 21] = v
+    v = st[p + 22] - k3 * u4 - u3 * k4 + sk3 * k4
+    st[p + 22] = v
+    st[p + 27] = v
+    v = st[p + 23] - k3 * u5 - u3 * k5 + sk3 * k5
+    st[p + 23] = v
+    st[p + 33] = v
+    v = st[p + 28] - k4 * u4 - u4 * k4 + sk4 * k4
+    st[p + 28] = v
+    v = st[p + 29] - k4 * u5 - u4 * k5 + sk4 * k5
+    st[p + 29] = v
+    st[p + 34] = v
+    v = st[p + 35] - k5 * u5 - u5 * k5 + sk5 * k5
+    st[p + 35] = v
+    W[W_DX] += k0 * re
+    W[W_DX + 1] += k1 * re
+    W[W_DX + 2] += k2 * re
+    W[W_DX + 3] += k3 * re
+    W[W_DX + 4] += k4 * re
+    W[W_DX + 5] += k5 * re
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def scalar_update(st: np.ndarray, W: np.ndarray, h0: float, h1: float, h2: float, r: float,
                   var: float, lock_tilt: bool) -> None:
     """One scalar measurement r = h·δθ + v (H has no bias part), Joseph form.
@@ -322,33 +405,48 @@ def scalar_update(st: np.ndarray, W: np.ndarray, h0: float, h1: float, h2: float
     """
     p = ST_P
     # u = P h^T (6), s = h u + var
-    for i in range(6):
-        W[W_U + i] = (st[p + 6 * i] * h0 + st[p + 6 * i + 1] * h1 + st[p + 6 * i + 2] * h2)
-    s = h0 * W[W_U] + h1 * W[W_U + 1] + h2 * W[W_U + 2] + var
+    u0 = st[p] * h0 + st[p + 1] * h1 + st[p + 2] * h2
+    u1 = st[p + 6] * h0 + st[p + 7] * h1 + st[p + 8] * h2
+    u2 = st[p + 12] * h0 + st[p + 13] * h1 + st[p + 14] * h2
+    u3 = st[p + 18] * h0 + st[p + 19] * h1 + st[p + 20] * h2
+    u4 = st[p + 24] * h0 + st[p + 25] * h1 + st[p + 26] * h2
+    u5 = st[p + 30] * h0 + st[p + 31] * h1 + st[p + 32] * h2
+    s = h0 * u0 + h1 * u1 + h2 * u2 + var
     inv_s = 1.0 / s
-    for i in range(6):
-        W[W_K + i] = W[W_U + i] * inv_s
     if lock_tilt:
-        W[W_K] = 0.0
-        W[W_K + 1] = 0.0
-    # Joseph form (I - K h) P (I - K h)^T + var K K^T, valid for any gain K, evaluated
-    # elementwise on the upper triangle as P - K u^T - u K^T + s K K^T (symmetric by
-    # construction; s = h P h^T + var)
-    for i in range(6):
-        ki = W[W_K + i]
-        ui = W[W_U + i]
-        ski = s * ki
-        for j in range(i, 6):
-            kj = W[W_K + j]
-            val = st[p + 6 * i + j] - ki * W[W_U + j] - ui * kj + ski * kj
-            st[p + 6 * i + j] = val
-            st[p + 6 * j + i] = val
+        k0 = 0.0
+        k1 = 0.0
+    else:
+        k0 = u0 * inv_s
+        k1 = u1 * inv_s
     re = r - (h0 * W[W_DX] + h1 * W[W_DX + 1] + h2 * W[W_DX + 2])
-    for i in range(6):
-        W[W_DX + i] += W[W_K + i] * re
+    joseph6(st, W, u0, u1, u2, u3, u4, u5, k0, k1, u2 * inv_s, u3 * inv_s, u4 * inv_s,
+            u5 * inv_s, s, re)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def axis_update(st: np.ndarray, W: np.ndarray, c: int, hc: float, r: float,
+                var: float) -> None:
+    """Scalar measurement r = hc·δx_c + v on error-state axis c alone (h = hc e_c).
+
+    :func:`scalar_update` with a one-hot h (the acc rows, the zero-rate rows): the same
+    arithmetic with the products by zero left out (bit-identical), u = hc P[:, c].
+    """
+    p = ST_P
+    u0 = st[p + c] * hc
+    u1 = st[p + 6 + c] * hc
+    u2 = st[p + 12 + c] * hc
+    u3 = st[p + 18 + c] * hc
+    u4 = st[p + 24 + c] * hc
+    u5 = st[p + 30 + c] * hc
+    s = st[p + 7 * c] * hc * hc + var
+    inv_s = 1.0 / s
+    re = r - hc * W[W_DX + c]
+    joseph6(st, W, u0, u1, u2, u3, u4, u5, u0 * inv_s, u1 * inv_s, u2 * inv_s, u3 * inv_s,
+            u4 * inv_s, u5 * inv_s, s, re)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def bias_update(st: np.ndarray, W: np.ndarray, i: int, r: float, var: float) -> None:
     """Scalar measurement r = δb_i + v of bias axis i (zero-rate pseudo-measurement), Joseph.
 
@@ -357,27 +455,20 @@ def bias_update(st: np.ndarray, W: np.ndarray, i: int, r: float, var: float) -> 
     """
     p = ST_P
     c = 3 + i
-    for k in range(6):
-        W[W_U + k] = st[p + 6 * k + c]
-    s = W[W_U + c] + var
+    u0 = st[p + c]
+    u1 = st[p + 6 + c]
+    u2 = st[p + 12 + c]
+    u3 = st[p + 18 + c]
+    u4 = st[p + 24 + c]
+    u5 = st[p + 30 + c]
+    s = st[p + 7 * c] + var
     inv_s = 1.0 / s
-    for k in range(6):
-        W[W_K + k] = W[W_U + k] * inv_s
-    for a in range(6):
-        ka = W[W_K + a]
-        ua = W[W_U + a]
-        ska = s * ka
-        for b in range(a, 6):
-            kb = W[W_K + b]
-            val = st[p + 6 * a + b] - ka * W[W_U + b] - ua * kb + ska * kb
-            st[p + 6 * a + b] = val
-            st[p + 6 * b + a] = val
     re = r - W[W_DX + c]
-    for k in range(6):
-        W[W_DX + k] += W[W_K + k] * re
+    joseph6(st, W, u0, u1, u2, u3, u4, u5, u0 * inv_s, u1 * inv_s, u2 * inv_s, u3 * inv_s,
+            u4 * inv_s, u5 * inv_s, s, re)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def rest_step(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
               dt: float, w0: float, w1: float, w2: float, ax: float, ay: float,
               az: float) -> None:
@@ -442,7 +533,7 @@ def rest_step(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t:
             st[ST_RSUM + k] = 0.0
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def inject(st: np.ndarray, W: np.ndarray) -> None:
     """Inject the accumulated error state into the nominal state and clear it."""
     st[ST_B] += W[W_DX + 3]
@@ -453,7 +544,7 @@ def inject(st: np.ndarray, W: np.ndarray) -> None:
         W[W_DX + i] = 0.0
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def small_atan2(y: float, x: float) -> float:
     """atan2(y, x), by its odd series (to t^11, error < 1e-17) when |y| < 0.05 x."""
     if x > 0.0 and -0.05 * x < y < 0.05 * x:
@@ -464,7 +555,7 @@ def small_atan2(y: float, x: float) -> float:
     return math.atan2(y, x)
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
                ax: float, ay: float, az: float, w2: float) -> tuple[float, bool]:
     """Accelerometer (gravity-direction) update with adaptive R and a chi2 gate."""
@@ -495,13 +586,13 @@ def acc_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
             ist[IST_N_ACC_REJ] += 1
             return nis, False
     ist[IST_ACC_REJ_START] = -1
-    scalar_update(st, W, 0.0, -g, 0.0, fx, var, False)
-    scalar_update(st, W, g, 0.0, 0.0, fy, var, False)
+    axis_update(st, W, 1, -g, fx, var)
+    axis_update(st, W, 0, g, fy, var)
     inject(st, W)
     return nis, True
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t: int,
                mx: float, my: float, mz: float, w2: float) -> tuple[float, bool]:
     """Magnetometer: 3-D chi2 gate against the field reference, then heading-only update."""
@@ -652,7 +743,7 @@ def mag_update(st: np.ndarray, ist: np.ndarray, W: np.ndarray, co: np.ndarray, t
     return nis, True
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _finite(st: np.ndarray) -> bool:
     """True if q, b and diag(P) are finite."""
     s = st[0] + st[1] + st[2] + st[3] + st[4] + st[5] + st[6]
@@ -660,7 +751,7 @@ def _finite(st: np.ndarray) -> bool:
     return s - s == 0.0
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
                out_pd: np.ndarray, out_P: np.ndarray) -> None:
     """Copy q, b, diag(P) (and P if out_P is not empty) into output row k."""
@@ -676,7 +767,7 @@ def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
         out_pd[k, j] = st[ST_P + 7 * j]
 
 
-@njit(cache=True, fastmath=False, inline="always")
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _store_row(st: np.ndarray, store: np.ndarray, j: int, dt: float, w0: float, w1: float,
                w2: float) -> None:
     """Save the filtered state (before a propagation) for the smoother."""
@@ -693,7 +784,7 @@ def _store_row(st: np.ndarray, store: np.ndarray, j: int, dt: float, w0: float, 
     store[j, 31] = w2
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, _nrt=False)
 def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.ndarray,
                t_mag: np.ndarray, mag: np.ndarray, co: np.ndarray, st: np.ndarray,
                ist: np.ndarray, W: np.ndarray, out_q: np.ndarray, out_b: np.ndarray,
@@ -810,7 +901,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
 # ---- RTS smoother ----------------------------------------------------------------------------
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
     """Unpack the upper-triangle covariance of smoother row j into the 6x6 array P."""
     c = 7
@@ -821,7 +912,7 @@ def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
             c += 1
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
     """Solve A X = B in place (X -> B) for SPD 6x6 A by Cholesky; False if not PD."""
     for i in range(6):
@@ -849,7 +940,7 @@ def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
 def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarray,
                sm_q: np.ndarray, sm_b: np.ndarray, sm_pd: np.ndarray,
                written: np.ndarray) -> int:
