@@ -534,7 +534,8 @@ def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, ac
         sb = np.full((n, 3), np.nan)
         spd = np.full((n, 6), np.nan)
         written = np.zeros(n, dtype=np.bool_)
-        bad = ak.rts_kernel(store, slot, ns, f.coeffs, sq, sb, spd, written)
+        bad = ak.rts_kernel(store, slot, ns, f.coeffs, sq, sb, spd, written,
+                            np.zeros((6, 6, 6)), np.zeros(ak.RTS_WK_LEN))
         if bad >= 0:
             raise NumericalError(f"RTS smoother: predicted covariance not positive definite at "
                                  f"step {bad}")

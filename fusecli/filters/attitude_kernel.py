@@ -97,6 +97,7 @@ W_DX = 21  # 6: accumulated error-state correction
 W_LEN = 32
 
 STORE_LEN = 32  # q(4) b(3) P upper triangle(21) dt(1) w(3)
+RTS_WK_LEN = ST_LEN + W_LEN + 28  # 1-D work array of rts_kernel; plus a (6, 6, 6) one
 
 # kernel status codes
 STATUS_OK = 0
@@ -901,7 +902,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
 # ---- RTS smoother ----------------------------------------------------------------------------
 
 
-@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
     """Unpack the upper-triangle covariance of smoother row j into the 6x6 array P."""
     c = 7
@@ -912,7 +913,7 @@ def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
             c += 1
 
 
-@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
     """Solve A X = B in place (X -> B) for SPD 6x6 A by Cholesky; False if not PD."""
     for i in range(6):
@@ -940,29 +941,31 @@ def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False)
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, _nrt=False)
 def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarray,
                sm_q: np.ndarray, sm_b: np.ndarray, sm_pd: np.ndarray,
-               written: np.ndarray) -> int:
+               written: np.ndarray, wk6: np.ndarray, wk: np.ndarray) -> int:
     """Rauch–Tung–Striebel backward pass in the error state; returns the failing row or -1.
 
     For each stored propagation step j (filtered state x_f, P_f before it, gyro w, dt):
     x_p = f(x_f), P_p = Phi P_f Phi^T + Q, C = P_f Phi^T P_p^-1,
     dx = [Log(q_s ⊗ q_p^-1); b_s - b_p], x_s = x_f ⊞ C dx, P_s = P_f + C (P_s' - P_p) C^T.
     """
-    st = np.zeros(ST_LEN)
-    W = np.zeros(W_LEN)
-    Pf = np.zeros((6, 6))
-    Pp = np.zeros((6, 6))
-    Ps = np.zeros((6, 6))
-    M = np.zeros((6, 6))
-    D = np.zeros((6, 6))
-    L = np.zeros((6, 6))
-    qs = np.zeros(4)
-    bs = np.zeros(3)
-    g = np.zeros(9)
-    dx = np.zeros(6)
-    corr = np.zeros(6)
+    # work arrays from the caller (no allocation: the kernel runs without NRT refcounting)
+    st = wk[0:ST_LEN]
+    W = wk[ST_LEN:ST_LEN + W_LEN]
+    o = ST_LEN + W_LEN
+    qs = wk[o:o + 4]
+    bs = wk[o + 4:o + 7]
+    g = wk[o + 7:o + 16]
+    dx = wk[o + 16:o + 22]
+    corr = wk[o + 22:o + 28]
+    Pf = wk6[0]
+    Pp = wk6[1]
+    Ps = wk6[2]
+    M = wk6[3]
+    D = wk6[4]
+    L = wk6[5]
     j = ns - 1
     for c in range(4):
         qs[c] = store[j, c]
