@@ -95,8 +95,9 @@ which the error state is injected (``q ← Exp(K r)_θ ⊗ q``, ``b ← b + (K r
 the sample time and the update that produced it (the kernel returns a status code).
 
 Smoother (offline): Rauch–Tung–Striebel over the error state around the filtered nominal
-trajectory — see :func:`fusecli.filters.attitude_kernel.rts_kernel`. It stores 32 floats per
-propagation step (q, b, P upper triangle, dt, ω): 256 B/sample.
+trajectory — see :func:`fusecli.filters.attitude_kernel.rts_kernel`. It stores per
+propagation step q, b (float64), P's upper triangle (float32) and the state time and gyro
+index (int64; dt and ω are recomputed from the streams): 156 B/sample.
 
 Initialisation: mean of the accelerometer (and magnetometer) samples in the first
 ``init_window_s``: tilt from gravity (body z of the world = a/|a|), heading from the horizontal
@@ -454,10 +455,12 @@ class AttitudeFilter:
         out_P = np.full((ng, 6, 6), np.nan) if full_cov else np.zeros((0, 6, 6))
         n_store = ng + na + nm + 1 if _store else 0
         store = np.empty((n_store, ak.STORE_LEN))
-        store_slot = np.empty(n_store, dtype=np.int64)
+        store_P = np.empty((n_store, 21), dtype=np.float32)
+        store_ti = np.empty((n_store, 2), dtype=np.int64)
         info = np.zeros(6, dtype=np.int64)
         ak.run_kernel(tg, g, ta, a, tm, m, self.coeffs, s.st, s.ist, self._W, out_q, out_b,
-                      out_pd, out_P, nis_a, ok_a, nis_m, ok_m, store, store_slot, info)
+                      out_pd, out_P, nis_a, ok_a, nis_m, ok_m, store, store_P, store_ti,
+                      info)
         status, where, ca, cm, ns = (int(v) for v in info[:5])
         if status != ak.STATUS_OK:
             kind = {ak.STATUS_GYR: ("gyro propagation", tg),
@@ -473,7 +476,7 @@ class AttitudeFilter:
         res = AttitudeResult(tg, out_q, out_b, out_pd, ta[:ca], nis_a[:ca], ~ok_a[:ca], tm[:cm],
                              nis_m[:cm], ~ok_m[:cm], out_P if full_cov else None)
         if _store:
-            self._last_store = (store, store_slot, ns)
+            self._last_store = (store, store_P, store_ti, ns, tg, g)
         return res
 
 
@@ -528,13 +531,14 @@ def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, ac
     res = f.update(tg, g, ta, a, tm if p.use_mag else None, m if p.use_mag else None,
                    full_cov=full_cov, _store=smoother)
     if smoother:
-        store, slot, ns = f._last_store
+        store, store_P, store_ti, ns, tgs, gs = f._last_store
         n = tg.size
         sq = np.full((n, 4), np.nan)
         sb = np.full((n, 3), np.nan)
         spd = np.full((n, 6), np.nan)
         written = np.zeros(n, dtype=np.bool_)
-        bad = ak.rts_kernel(store, slot, ns, f.coeffs, sq, sb, spd, written,
+        bad = ak.rts_kernel(store, store_P, store_ti, ns, tgs, gs, f.coeffs, sq, sb, spd,
+                            written,
                             np.zeros((6, 6, 6)), np.zeros(ak.RTS_WK_LEN))
         if bad >= 0:
             raise NumericalError(f"RTS smoother: predicted covariance not positive definite at "

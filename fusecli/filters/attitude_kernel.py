@@ -96,7 +96,7 @@ W_K = 15  # 6: gain
 W_DX = 21  # 6: accumulated error-state correction
 W_LEN = 32
 
-STORE_LEN = 32  # q(4) b(3) P upper triangle(21) dt(1) w(3)
+STORE_LEN = 7  # float64 q(4) b(3); plus float32 P upper triangle (21) and int64 (t, ig)
 RTS_WK_LEN = ST_LEN + W_LEN + 28  # 1-D work array of rts_kernel; plus a (6, 6, 6) one
 
 # kernel status codes
@@ -769,20 +769,25 @@ def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
-def _store_row(st: np.ndarray, store: np.ndarray, j: int, dt: float, w0: float, w1: float,
-               w2: float) -> None:
-    """Save the filtered state (before a propagation) for the smoother."""
+def _store_row(st: np.ndarray, store: np.ndarray, store_P: np.ndarray, store_ti: np.ndarray,
+               j: int, t: int, ig: int) -> None:
+    """Save the filtered state (before a propagation) for the smoother.
+
+    q, b in float64 (the smoothed state is the filtered one plus a correction); P's upper
+    triangle in float32 (the backward pass recomputes P_p from it in float64, so the smoother
+    stays the exact RTS of a P_f rounded to 6e-8 relative, far below its uncertainty); the state
+    time t and the index ig of the gyro sample that propagates from it (dt and ω are
+    recomputed from the streams, bit-identical to the forward pass).
+    """
     for c in range(7):
         store[j, c] = st[c]
-    c = 7
+    c = 0
     for a in range(6):
         for b in range(a, 6):
-            store[j, c] = st[ST_P + 6 * a + b]
+            store_P[j, c] = st[ST_P + 6 * a + b]
             c += 1
-    store[j, 28] = dt
-    store[j, 29] = w0
-    store[j, 30] = w1
-    store[j, 31] = w2
+    store_ti[j, 0] = t
+    store_ti[j, 1] = ig
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, _nrt=False)
@@ -791,7 +796,8 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
                ist: np.ndarray, W: np.ndarray, out_q: np.ndarray, out_b: np.ndarray,
                out_pd: np.ndarray, out_P: np.ndarray, nis_acc: np.ndarray,
                acc_ok: np.ndarray, nis_mag: np.ndarray,
-               mag_ok: np.ndarray, store: np.ndarray, store_slot: np.ndarray,
+               mag_ok: np.ndarray, store: np.ndarray, store_P: np.ndarray,
+               store_ti: np.ndarray,
                info: np.ndarray) -> None:
     """Merge the three sorted streams on the fly and run the filter over them.
 
@@ -838,9 +844,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
             w2 = gyr[ig, 2]
             dt = (t - tl) * 1e-9
             if do_store:
-                slot = ig - 1 if (ig > 0 and t_gyr[ig - 1] == tl) else -1
-                _store_row(st, store, ns, dt, w0, w1, w2)
-                store_slot[ns] = slot
+                _store_row(st, store, store_P, store_ti, ns, tl, ig)
                 ns += 1
             propagate(st, W, co, w0, w1, w2, dt)
             ist[IST_T] = t
@@ -891,8 +895,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
     if info[0] == STATUS_OK and ng > 0 and ist[IST_T] == t_gyr[ng - 1]:
         _write_out(st, ng - 1, out_q, out_b, out_pd, out_P)
     if do_store and info[0] == STATUS_OK:
-        _store_row(st, store, ns, 0.0, 0.0, 0.0, 0.0)
-        store_slot[ns] = ng - 1 if (ng > 0 and ist[IST_T] == t_gyr[ng - 1]) else -1
+        _store_row(st, store, store_P, store_ti, ns, ist[IST_T], ng)
         ns += 1
     info[2] = ia
     info[3] = im
@@ -903,19 +906,31 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
-def _load_P(store: np.ndarray, j: int, P: np.ndarray) -> None:
+def _load_P(store_P: np.ndarray, j: int, P: np.ndarray) -> None:
     """Unpack the upper-triangle covariance of smoother row j into the 6x6 array P."""
-    c = 7
+    c = 0
     for a in range(6):
         for b in range(a, 6):
-            P[a, b] = store[j, c]
-            P[b, a] = store[j, c]
+            v = np.float64(store_P[j, c])
+            P[a, b] = v
+            P[b, a] = v
             c += 1
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def _row_slot(store_ti: np.ndarray, j: int, t_gyr: np.ndarray) -> int:
+    """Output row of smoother row j: the gyro sample whose stamp is the row's time, or -1."""
+    ig = store_ti[j, 1]
+    return ig - 1 if (ig > 0 and t_gyr[ig - 1] == store_ti[j, 0]) else -1
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
-    """Solve A X = B in place (X -> B) for SPD 6x6 A by Cholesky; False if not PD."""
+    """Solve A X = B in place (X -> B) for SPD 6x6 A by Cholesky; False if not PD.
+
+    The reciprocals of L's diagonal are kept in the diagonal of L (multiplications instead of
+    72 divisions in the triangular solves).
+    """
     for i in range(6):
         for j in range(i + 1):
             s = A[i, j]
@@ -924,25 +939,26 @@ def _chol_solve6(A: np.ndarray, B: np.ndarray, L: np.ndarray) -> bool:
             if i == j:
                 if s <= 0.0:
                     return False
-                L[i, i] = math.sqrt(s)
+                L[i, i] = 1.0 / math.sqrt(s)
             else:
-                L[i, j] = s / L[j, j]
+                L[i, j] = s * L[j, j]
     for c in range(6):
         for i in range(6):
             s = B[i, c]
             for k in range(i):
                 s -= L[i, k] * B[k, c]
-            B[i, c] = s / L[i, i]
+            B[i, c] = s * L[i, i]
         for i in range(5, -1, -1):
             s = B[i, c]
             for k in range(i + 1, 6):
                 s -= L[k, i] * B[k, c]
-            B[i, c] = s / L[i, i]
+            B[i, c] = s * L[i, i]
     return True
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, _nrt=False)
-def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarray,
+def rts_kernel(store: np.ndarray, store_P: np.ndarray, store_ti: np.ndarray, ns: int,
+               t_gyr: np.ndarray, gyr: np.ndarray, co: np.ndarray,
                sm_q: np.ndarray, sm_b: np.ndarray, sm_pd: np.ndarray,
                written: np.ndarray, wk6: np.ndarray, wk: np.ndarray) -> int:
     """Rauch–Tung–Striebel backward pass in the error state; returns the failing row or -1.
@@ -971,8 +987,8 @@ def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarra
         qs[c] = store[j, c]
     for c in range(3):
         bs[c] = store[j, 4 + c]
-    _load_P(store, j, Ps)
-    slot = store_slot[j]
+    _load_P(store_P, j, Ps)
+    slot = _row_slot(store_ti, j, t_gyr)
     if slot >= 0:
         for c in range(4):
             sm_q[slot, c] = qs[c]
@@ -985,15 +1001,16 @@ def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarra
         # recompute the prediction exactly as the forward pass did
         for c in range(7):
             st[c] = store[j, c]
-        _load_P(store, j, Pf)
+        _load_P(store_P, j, Pf)
         for a in range(6):
             for b in range(6):
                 st[ST_P + 6 * a + b] = Pf[a, b]
-        dt = store[j, 28]
+        dt = (store_ti[j + 1, 0] - store_ti[j, 0]) * 1e-9
+        ig = store_ti[j, 1]
         quat_to_rot(st, ST_Q, W)
         for c in range(9):
             g[c] = -W[c] * dt
-        propagate(st, W, co, store[j, 29], store[j, 30], store[j, 31], dt)
+        propagate(st, W, co, gyr[ig, 0], gyr[ig, 1], gyr[ig, 2], dt)
         for a in range(6):
             for b in range(6):
                 Pp[a, b] = st[ST_P + 6 * a + b]
@@ -1062,7 +1079,7 @@ def rts_kernel(store: np.ndarray, store_slot: np.ndarray, ns: int, co: np.ndarra
             qs[c] = st[c]
         for c in range(3):
             bs[c] = st[4 + c] + corr[3 + c]
-        slot = store_slot[j]
+        slot = _row_slot(store_ti, j, t_gyr)
         if slot >= 0:
             for c in range(4):
                 sm_q[slot, c] = qs[c]
