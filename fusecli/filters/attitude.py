@@ -445,14 +445,16 @@ class AttitudeFilter:
         if not self.params.use_mag:
             tm, m = _EMPTY_T.copy(), _EMPTY_V.copy()
         ng, na, nm = tg.shape[0], ta.shape[0], tm.shape[0]
-        out_q = np.full((ng, 4), np.nan)
-        out_b = np.full((ng, 3), np.nan)
-        out_pd = np.full((ng, 6), np.nan)
-        nis_a = np.full(na, np.nan)
-        ok_a = np.ones(na, dtype=np.bool_)
-        nis_m = np.full(nm, np.nan)
-        ok_m = np.ones(nm, dtype=np.bool_)
-        out_P = np.full((ng, 6, 6), np.nan) if full_cov else np.zeros((0, 6, 6))
+        # every row is written by the kernel (NaN where a state is missing), every consumed
+        # measurement too: no prefill (page faults + a pass over the memory)
+        out_q = np.empty((ng, 4))
+        out_b = np.empty((ng, 3))
+        out_pd = np.empty((ng, 6))
+        nis_a = np.empty(na)
+        ok_a = np.empty(na, dtype=np.bool_)
+        nis_m = np.empty(nm)
+        ok_m = np.empty(nm, dtype=np.bool_)
+        out_P = np.empty((ng, 6, 6)) if full_cov else np.zeros((0, 6, 6))
         n_store = ng + na + nm + 1 if _store else 0
         store = np.empty((n_store, ak.STORE_LEN))
         store_P = np.empty((n_store, 21), dtype=np.float32)
@@ -491,9 +493,11 @@ def _rot(q: np.ndarray) -> np.ndarray:
 
 
 def _ffill_rows(a: np.ndarray, written: np.ndarray) -> None:
-    """Forward-fill rows that the smoother did not write (duplicate gyro stamps)."""
+    """Forward-fill rows that the smoother did not write (duplicate gyro stamps); NaN before
+    the first written row."""
     if written.all():
         return
+    a[~written] = np.nan
     idx = np.where(written, np.arange(written.size), 0)
     np.maximum.accumulate(idx, out=idx)
     a[:] = a[idx]
@@ -533,9 +537,9 @@ def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, ac
     if smoother:
         store, store_P, store_ti, ns, tgs, gs = f._last_store
         n = tg.size
-        sq = np.full((n, 4), np.nan)
-        sb = np.full((n, 3), np.nan)
-        spd = np.full((n, 6), np.nan)
+        sq = np.empty((n, 4))
+        sb = np.empty((n, 3))
+        spd = np.empty((n, 6))
         written = np.zeros(n, dtype=np.bool_)
         bad = ak.rts_kernel(store, store_P, store_ti, ns, tgs, gs, f.coeffs, sq, sb, spd,
                             written,

@@ -753,6 +753,23 @@ def _finite(st: np.ndarray) -> bool:
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
+def _write_nan(k0: int, k1: int, out_q: np.ndarray, out_b: np.ndarray, out_pd: np.ndarray,
+               out_P: np.ndarray) -> None:
+    """Mark output rows k0..k1-1 as not written (NaN; a gyro stamp repeated by the next)."""
+    for k in range(k0, k1):
+        if out_P.shape[0] > 0:
+            for a in range(6):
+                for b in range(6):
+                    out_P[k, a, b] = math.nan
+        for j in range(4):
+            out_q[k, j] = math.nan
+        for j in range(3):
+            out_b[k, j] = math.nan
+        for j in range(6):
+            out_pd[k, j] = math.nan
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", boundscheck=False, inline="always")
 def _write_out(st: np.ndarray, k: int, out_q: np.ndarray, out_b: np.ndarray,
                out_pd: np.ndarray, out_P: np.ndarray) -> None:
     """Copy q, b, diag(P) (and P if out_P is not empty) into output row k."""
@@ -817,6 +834,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
     ia = 0
     im = 0
     ns = 0
+    kw = -1  # last output row written; rows skipped over are set to NaN (outputs come empty)
     info[0] = STATUS_OK
     do_rest = co[CO_REST_VAR] > 0.0
     while True:
@@ -837,7 +855,10 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
         tl = ist[IST_T]
         if t > tl:
             if ig > 0 and t_gyr[ig - 1] == tl:
+                if ig - 1 > kw + 1:
+                    _write_nan(kw + 1, ig - 1, out_q, out_b, out_pd, out_P)
                 _write_out(st, ig - 1, out_q, out_b, out_pd, out_P)
+                kw = ig - 1
             # propagate to t with the gyro sample that covers (t_last, t]: the next one
             w0 = gyr[ig, 0]
             w1 = gyr[ig, 1]
@@ -893,7 +914,11 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
                 info[1] = im - 1
                 break
     if info[0] == STATUS_OK and ng > 0 and ist[IST_T] == t_gyr[ng - 1]:
+        if ng - 1 > kw + 1:
+            _write_nan(kw + 1, ng - 1, out_q, out_b, out_pd, out_P)
         _write_out(st, ng - 1, out_q, out_b, out_pd, out_P)
+        kw = ng - 1
+    _write_nan(kw + 1, ng, out_q, out_b, out_pd, out_P)
     if do_store and info[0] == STATUS_OK:
         _store_row(st, store, store_P, store_ti, ns, ist[IST_T], ng)
         ns += 1
