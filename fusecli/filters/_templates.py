@@ -254,8 +254,8 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 m = mlen[s]
                 kid, li, lp = ints[11 + 3 * s], ints[12 + 3 * s], ints[13 + 3 * s]
 {dispatch}
-                _pf.gauss_loglik(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], lik, tmp)
-                nis = _pf.nis_w(Yh[:, :m], wl, ev_y[e, :m], R[s, :m, :m], pw)
+                nis = _pf.loglik_nis(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], R[s, :m, :m], wl,
+                                     lik, tmp, pw)
                 ev_nis[e] = nis
                 if thr[s] > 0.0 and nis > thr[s]:
                     flag |= _lp.REJECTED

@@ -97,7 +97,8 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     (h, H) of sensor slot k (the runner maps each binding to its slot). A kernel's in-place
     variant (``<f>_into``, ``<jac>_F_into``, ``<A>_into``, ``<Bw>_into``, ``<h>_into``,
     ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
-    kernel's result is copied into the preallocated array.
+    kernel's result is copied into the preallocated array. The PF propagates all particles
+    with one ``<f>_rows_into(X, u, w, T, p, out)`` call when the model has one.
     """
     T = _templates
     imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
@@ -111,7 +112,8 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         ji = _calls(kind, k, "_jac", jac, "_F_into", imports)
         ai = _calls(kind, k, "_A", A, "_into", imports)
         bi = _calls(kind, k, "_Bw", Bw, "_into", imports)
-        mcalls.append((fi, ji, ai, bi))
+        ri = _calls(kind, k, "_fr", f, "_rows_into", imports) if kind == "pf" else ""
+        mcalls.append((fi, ji, ai, bi, ri))
     scalls = []
     for k, (h, H) in enumerate(sensors):
         for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
@@ -130,6 +132,9 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         return f"_la.copy1({xout}, _f{k}({xin}, u, w0, h, mp))"
 
     def fprop_body(k: int) -> str:
+        if mcalls[k][4]:  # all particles in one call (<f>_rows_into), then the noise
+            return (f"_pf.randn_zig(rng, Zf)\n{ind}    _fri{k}(X, u, w0, h, mp, Xb)\n"
+                    f"{ind}    _pf.add_noise_rows(Xb, W2, Zf, X)")
         text = body.replace("{ind}", ind)
         for xin, xout in (("x", "xn"), ("chi[i]", "chin[i]"), ("X[i]", "xn")):
             text = text.replace("{f(" + xin + ", " + xout + ")}", fcall(k, xin, xout))
@@ -141,7 +146,7 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     fprop += f"\n{ind}else:\n{ind}    pass"
     steps = []
     for k in range(len(motions)):
-        _, ji, ai, bi = mcalls[k]
+        _, ji, ai, bi, _ = mcalls[k]
         acall = (f"_Ai{k}({xs}, u, mp, Am)" if ai else f"_la.copy2(Am, _A{k}({xs}, u, mp))")
         bcall = (f"_Bwi{k}({xs}, u, mp, Bwm)" if bi
                  else f"_la.copy2(Bwm, _Bw{k}({xs}, u, mp))")

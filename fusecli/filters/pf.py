@@ -17,9 +17,10 @@ saved and resumed bit-identically; Gaussians by Box–Muller (``randn``) or, in 
 loop, by the Marsaglia–Tsang ziggurat (``randn_zig``: one 64-bit draw per sample in 98.8 % of
 cases, no transcendental function), drawn for the whole particle set at once.
 
-Inside the loop the normalised weights are also kept linear, ``wᵢ = exp(log wᵢ)`` (recomputed
-only when the log-weights change, so a resumed run sees the same bits); moments, NIS and
-resampling use them without further exp calls. Systematic and stratified resampling are one
+Inside the loop the weights are also kept linear, ``wᵢ = exp(log wᵢ)`` with the log-weights
+shifted to a maximum of 0 rather than normalised (recomputed only when the log-weights change,
+so a resumed run sees the same bits); moments, NIS, ESS and resampling use them divided by
+Σw, without further exp calls. Systematic and stratified resampling are one
 O(N) merge of the cumulative weights with the sorted points.
 """
 
@@ -123,9 +124,99 @@ def _zig_one(rng: Array) -> float:
 
 @njit(cache=True)
 def randn_zig(rng: Array, z: Array) -> None:
-    """Fill the 1-D array z with standard normal samples (ziggurat)."""
+    """Fill the 1-D array z with standard normal samples (ziggurat; state kept in a register)."""
+    st = rng[0]
     for i in range(z.shape[0]):
-        z[i] = _zig_one(rng)
+        st = st + _GOLD
+        r = st
+        r = (r ^ (r >> np.uint64(30))) * _M1
+        r = (r ^ (r >> np.uint64(27))) * _M2
+        r = r ^ (r >> np.uint64(31))
+        iz = int(r & np.uint64(127))
+        hz = float(np.int64(r >> np.uint64(32)) - 2147483648)
+        if abs(hz) < _ZK[iz]:
+            z[i] = hz * _ZW[iz]
+            continue
+        # rare slow path (1.2 %): wedge or tail, as _zig_one after this first draw
+        rng[0] = st
+        x = hz * _ZW[iz]
+        if iz == 0:
+            while True:
+                xx = -math.log(1.0 - uniform(rng)) * (1.0 / _ZR)
+                yy = -math.log(1.0 - uniform(rng))
+                if yy + yy >= xx * xx:
+                    break
+            z[i] = _ZR + xx if hz > 0 else -_ZR - xx
+        elif _ZF[iz] + uniform(rng) * (_ZF[iz - 1] - _ZF[iz]) < math.exp(-0.5 * x * x):
+            z[i] = x
+        else:
+            z[i] = _zig_one(rng)
+        st = rng[0]
+    rng[0] = st
+
+
+@njit(cache=True)
+def add_noise_rows(Xf: Array, Lq: Array, Z: Array, X: Array) -> None:
+    """``X[i] = Xf[i] + Lq Z[i·n:(i+1)·n]`` for every particle (Lq lower triangular)."""
+    npart, n = X.shape
+    if n == 3:
+        l00, l10, l11, l20, l21, l22 = Lq[0, 0], Lq[1, 0], Lq[1, 1], Lq[2, 0], Lq[2, 1], Lq[2, 2]
+        for i in range(npart):
+            z0, z1, z2 = Z[3 * i], Z[3 * i + 1], Z[3 * i + 2]
+            X[i, 0] = Xf[i, 0] + l00 * z0
+            X[i, 1] = Xf[i, 1] + (l10 * z0 + l11 * z1)
+            X[i, 2] = Xf[i, 2] + (l20 * z0 + l21 * z1 + l22 * z2)
+        return
+    for i in range(npart):
+        o = i * n
+        for a in range(n):
+            s = Xf[i, a]
+            for b in range(a + 1):
+                s += Lq[a, b] * Z[o + b]
+            X[i, a] = s
+
+
+@njit(cache=True)
+def loglik_nis(Yh: Array, y: Array, Lr: Array, R: Array, w: Array, lik: Array,
+               tmp: Array, W: Array) -> float:
+    """``gauss_loglik`` into lik and the returned ``nis_w`` (two states: one fused pass)."""
+    npart, m = Yh.shape
+    if m != 2:
+        gauss_loglik(Yh, y, Lr, lik, tmp)
+        return nis_w(Yh, w, y, R, W)
+    l00, l10, l11 = Lr[0, 0], Lr[1, 0], Lr[1, 1]
+    i00 = 1.0 / l00
+    i11 = 1.0 / l11
+    y0, y1 = y[0], y[1]
+    r0, r1 = Yh[0, 0], Yh[0, 1]
+    sw = s0 = s1 = s00 = s01 = s11 = 0.0
+    for i in range(npart):
+        a0 = Yh[i, 0]
+        a1 = Yh[i, 1]
+        t0 = (y0 - a0) * i00
+        t1 = ((y1 - a1) - l10 * t0) * i11
+        lik[i] = -0.5 * (t0 * t0 + t1 * t1)
+        wi = w[i]
+        d0 = a0 - r0
+        d1 = a1 - r1
+        sw += wi
+        w0 = wi * d0
+        s0 += w0
+        s1 += wi * d1
+        s00 += w0 * d0
+        s01 += w0 * d1
+        s11 += wi * d1 * d1
+    inv = 1.0 / sw
+    m0, m1 = s0 * inv, s1 * inv
+    S00 = s00 * inv - m0 * m0 + R[0, 0]
+    S01 = s01 * inv - m0 * m1 + 0.5 * (R[0, 1] + R[1, 0])
+    S11 = s11 * inv - m1 * m1 + R[1, 1]
+    det = S00 * S11 - S01 * S01
+    if not (S00 > 0.0 and det > 0.0):
+        return np.nan
+    v0 = y0 - (m0 + r0)
+    v1 = y1 - (m1 + r1)
+    return (S11 * v0 * v0 - 2.0 * S01 * v0 * v1 + S00 * v1 * v1) / det
 
 
 @njit(cache=True)
@@ -137,7 +228,12 @@ def exp_weights(logw: Array, w: Array) -> None:
 
 @njit(cache=True)
 def reweight_w(logw: Array, lik: Array, w: Array) -> float:
-    """``log w += lik``, normalise, refresh the linear weights; returns the ESS."""
+    """``log w += lik`` shifted to a maximum of 0, ``w = exp(log w)``; returns the ESS.
+
+    The weights are left unnormalised (Σw ≥ 1, no underflow of the best particle): every
+    user divides by Σw, so one exp per particle suffices and a resumed run, which recomputes
+    ``w = exp(log w)``, sees the same bits.
+    """
     npart = logw.shape[0]
     mx = -np.inf
     for i in range(npart):
@@ -145,23 +241,59 @@ def reweight_w(logw: Array, lik: Array, w: Array) -> float:
         logw[i] = v
         mx = max(mx, v)
     s = 0.0
-    for i in range(npart):
-        s += math.exp(logw[i] - mx)
-    c = mx + math.log(s)
     s2 = 0.0
     for i in range(npart):
-        v = logw[i] - c
+        v = logw[i] - mx
         logw[i] = v
         wi = math.exp(v)
         w[i] = wi
+        s += wi
         s2 += wi * wi
-    return 1.0 / s2
+    return s * s / s2
+
+
+@njit(cache=True)
+def _moments3(X: Array, w: Array, xm: Array, Pm: Array) -> None:
+    """``moments_w`` for three states with scalar accumulators."""
+    r0, r1, r2 = X[0, 0], X[0, 1], X[0, 2]
+    sw = s0 = s1 = s2 = s00 = s01 = s02 = s11 = s12 = s22 = 0.0
+    for i in range(X.shape[0]):
+        wi = w[i]
+        d0 = X[i, 0] - r0
+        d1 = X[i, 1] - r1
+        d2 = X[i, 2] - r2
+        sw += wi
+        w0 = wi * d0
+        w1 = wi * d1
+        s0 += w0
+        s1 += w1
+        s2 += wi * d2
+        s00 += w0 * d0
+        s01 += w0 * d1
+        s02 += w0 * d2
+        s11 += w1 * d1
+        s12 += w1 * d2
+        s22 += wi * d2 * d2
+    inv = 1.0 / sw
+    m0, m1, m2 = s0 * inv, s1 * inv, s2 * inv
+    Pm[0, 0] = s00 * inv - m0 * m0
+    Pm[0, 1] = Pm[1, 0] = s01 * inv - m0 * m1
+    Pm[0, 2] = Pm[2, 0] = s02 * inv - m0 * m2
+    Pm[1, 1] = s11 * inv - m1 * m1
+    Pm[1, 2] = Pm[2, 1] = s12 * inv - m1 * m2
+    Pm[2, 2] = s22 * inv - m2 * m2
+    xm[0] = m0 + r0
+    xm[1] = m1 + r1
+    xm[2] = m2 + r2
 
 
 @njit(cache=True)
 def moments_w(X: Array, w: Array, xm: Array, Pm: Array) -> None:
     """Weighted mean and covariance in one pass (deviations from the first particle)."""
     npart, n = X.shape
+    if n == 3:
+        _moments3(X, w, xm, Pm)
+        return
     for a in range(n):
         xm[a] = 0.0
         for b in range(n):
@@ -201,12 +333,15 @@ def nis_w(Yh: Array, w: Array, y: Array, R: Array, W: Array) -> float:
         yb[a] = 0.0
         for b in range(m):
             S[a, b] = R[a, b]
+    sw = 0.0
     for i in range(npart):
-        wi = w[i]
+        sw += w[i]
+    for i in range(npart):
+        wi = w[i] / sw
         for a in range(m):
             yb[a] += wi * Yh[i, a]
     for i in range(npart):
-        wi = w[i]
+        wi = w[i] / sw
         for a in range(m):
             da = wi * (Yh[i, a] - yb[a])
             for b in range(m):
@@ -224,6 +359,7 @@ def resample_w(method: int, logw: Array, w: Array, rng: Array, idx: Array,
     """``resample`` from the linear weights: systematic / stratified as one O(N) merge."""
     npart = w.shape[0]
     if method > 1:
+        normalize_logw(logw)
         resample(method, logw, rng, idx, cdf)
         return
     s = 0.0
@@ -232,8 +368,9 @@ def resample_w(method: int, logw: Array, w: Array, rng: Array, idx: Array,
         cdf[i] = s
     u0 = uniform(rng) if method == 0 else 0.0
     i = 0
+    scale = s / npart
     for j in range(npart):
-        pt = (j + (u0 if method == 0 else uniform(rng))) / npart
+        pt = (j + (u0 if method == 0 else uniform(rng))) * scale
         while i < npart - 1 and cdf[i] <= pt:
             i += 1
         idx[j] = i
@@ -242,8 +379,20 @@ def resample_w(method: int, logw: Array, w: Array, rng: Array, idx: Array,
 @njit(cache=True)
 def take_w(X: Array, idx: Array, Xb: Array, logw: Array, w: Array) -> None:
     """``take`` and the matching linear weights."""
-    take(X, idx, Xb, logw)
-    exp_weights(logw, w)
+    npart, n = X.shape
+    for i in range(npart):
+        k = idx[i]
+        for a in range(n):
+            Xb[i, a] = X[k, a]
+    xf = X.reshape(npart * n)
+    bf = Xb.reshape(npart * n)
+    for i in range(npart * n):
+        xf[i] = bf[i]
+    lw = -math.log(npart)
+    ew = math.exp(lw)  # = exp(logw[i]) bit for bit, as a resumed run computes it
+    for i in range(npart):
+        logw[i] = lw
+        w[i] = ew
 
 
 @njit(cache=True)

@@ -18,7 +18,6 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.stats import chi2
 
 from fusecli.errors import ConfigError, ModelError, NumericalError
 from fusecli.filters import codegen, loop, smoother
@@ -42,7 +41,7 @@ class FilterState:
     P: Array
     u: Array
     particles: Array | None = None
-    logw: Array | None = None
+    logw: Array | None = None  # particle log-weights, up to an additive constant
     rng: Array | None = None
 
 
@@ -210,6 +209,8 @@ def run_filter(
         else:
             vals = _stream_columns(stream, b.columns, int(mlen[k]), where)
             if b.gate is not None:
+                from scipy.stats import chi2  # only when gating: scipy.stats costs ~0.3 s
+
                 thr[k] = float(chi2.ppf(1.0 - b.gate, int(mlen[k])))
         y = np.zeros((len(stream), kmax))
         y[:, : vals.shape[1]] = vals
@@ -320,9 +321,11 @@ def run_filter(
         err_e, code = mod.run(ev_t, ev_s, ev_y, ev_out, 0, n_ev, X, logw, u, t_last, mp, qw,
                               ints, flts, sidx, sp, R, mlen, role, in_map, thr, out_x, out_P,
                               ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
-        xm = X.T @ np.exp(logw)
+        wn = np.exp(logw)
+        wn /= wn.sum()  # the loop keeps log-weights up to a constant (maximum 0)
+        xm = X.T @ wn
         d = X - xm
-        final = FilterState(int(t_last[0]), xm, (d.T * np.exp(logw)) @ d, u.copy(), X.copy(),
+        final = FilterState(int(t_last[0]), xm, (d.T * wn) @ d, u.copy(), X.copy(),
                             logw.copy(), rng.copy())
     else:
         N_sm = n_ev if smooth else 0

@@ -244,6 +244,9 @@ def phi012(z: complex) -> tuple[complex, complex, complex]:
     return p0, p1, p2
 
 
+_RECIP = 1.0 / np.arange(1.0, 34.0)
+
+
 @njit(cache=True)
 def phi012_fast(z: complex) -> tuple[complex, complex, complex]:
     """``phi012`` with the series stopped once its terms fall below 1e-18 (real arithmetic).
@@ -251,15 +254,15 @@ def phi012_fast(z: complex) -> tuple[complex, complex, complex]:
     Same values as ``phi012`` to rounding (|z| < 1 needs ~|log 1e-18 / log|z|| terms instead
     of 30; for z → 0 one term); the closed form for |z| ≥ 1 is the same.
     """
-    if abs(z) < 1.0:
-        a = z.real
-        b = z.imag
+    a = z.real
+    b = z.imag
+    if a * a + b * b < 1.0:
         tr, ti = 1.0, 0.0
         p0r = p0i = p1r = p1i = p2r = p2i = 0.0
         for n in range(30):
-            c0 = 1.0 / (n + 1)
-            c1 = 1.0 / (n + 2)
-            c2 = 1.0 / (n + 3)
+            c0 = _RECIP[n]
+            c1 = _RECIP[n + 1]
+            c2 = _RECIP[n + 2]
             p0r += tr * c0
             p0i += ti * c0
             p1r += tr * c1

@@ -229,6 +229,14 @@ def test_in_place_kernels_equal_the_allocating_ones() -> None:
                     g(*args, out)
                     np.testing.assert_allclose(out, r, rtol=1e-13, atol=1e-13)
                     checked += 1
+            g = _into(k.f, "_rows_into")
+            if g is not None:
+                Xr = np.array([m.normalize(x + 0.3 * rng.standard_normal(m.n)) for _ in range(4)])
+                out = np.full(Xr.shape, np.nan)
+                g(Xr, u, w, T, m.p, out)
+                ref = np.array([k.f(xr, u, w, T, m.p) for xr in Xr])
+                np.testing.assert_allclose(out, ref, rtol=1e-13, atol=1e-12)
+                checked += 1
     for spec in MODELS.values():
         if spec.kind == "motion":
             continue

@@ -10,6 +10,7 @@ is a misprint). *Misprint* in the summary slide: ``Y_t = Y₀ + ∫ v^y sin ψ d
 from __future__ import annotations
 
 import cmath
+import math
 
 import numpy as np
 from numba import njit
@@ -84,6 +85,23 @@ def odo_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> 
     out[0] = P.real
     out[1] = P.imag
     out[2] = x[2] + r * T
+
+
+@njit(cache=True)
+def odo_f_rows_into(X: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
+    """``out[i] = odo_f(X[i], u, w, T, p)`` for every row (φ₀(irT) shared by all rows)."""
+    v = u[0] + w[0]
+    r = u[1] + w[1]
+    p0, _, _ = phi012_fast(1j * r * T)
+    cr = v * T * p0.real
+    ci = v * T * p0.imag
+    dpsi = r * T
+    for i in range(X.shape[0]):
+        c = math.cos(X[i, 2])
+        s = math.sin(X[i, 2])
+        out[i, 0] = X[i, 0] + (c * cr - s * ci)
+        out[i, 1] = X[i, 1] + (c * ci + s * cr)
+        out[i, 2] = X[i, 2] + dpsi
 
 
 @njit(cache=True)
