@@ -3,7 +3,20 @@
 Everything here is allocation-free scalar code over preallocated arrays, ``@njit(cache=True)``,
 and reaches its helpers as module-level globals so that numba's on-disk cache works (a jitted
 function passed as an argument is never cached). The equations are documented in
-:mod:`fusecli.filters.attitude`; this module only fixes the array layouts:
+:mod:`fusecli.filters.attitude`; this module only fixes the array layouts.
+
+Speed rules (measured; see ``benchmarks/bench_filters.py``):
+
+* The two entry points (:func:`run_kernel`, :func:`rts_kernel`) are compiled with
+  ``_nrt=False``: helpers inlined at the numba-IR level (``inline="always"``) otherwise
+  incref/decref every array argument on every call, atomic operations that cost ~25 % of the
+  filter and ~35 % of the smoother. Hence no allocation in them: work arrays come from the
+  caller. Plain (not inlined) jitted calls are worse still.
+* ``error_model="numpy"`` (no zero-division branches), ``fastmath=False`` everywhere (the
+  NaN checks and the bit-identical save/restore rely on IEEE semantics; fastmath in the
+  smoother gained nothing measurable).
+* Small fixed-size updates are unrolled with the operands in locals (:func:`joseph6`): stores
+  into ``st`` would otherwise force reloads of everything read through another array.
 
 state ``st`` (float64, ``ST_LEN``)
     ``q`` (w, x, y, z) body-to-world at ``ST_Q``, gyro bias at ``ST_B``, covariance P (6×6,

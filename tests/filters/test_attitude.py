@@ -354,3 +354,23 @@ def test_without_magnetometer_heading_uncertain_tilt_ok() -> None:
     assert _rms_deg(inc) < 3.0
     assert res.P_diag[-1, 2] > 10 * res.P_diag[-1, 0]
     assert res.nis_mag.size == 0
+
+
+def test_repeated_gyro_stamps_rows_nan_and_smoother_filled() -> None:
+    """A gyro stamp repeated by the next sample leaves that row NaN in the filtered output
+    (the state is written once per stamp, at its last sample); the smoother forward-fills it.
+    Output arrays are allocated empty, so this checks that the kernel writes every row."""
+    sim = simulate_imu(5.0, rate_hz=200.0, seed=3, mag_rate_hz=None)
+    t = sim.t_ns.copy()
+    t[100:103] = t[100]  # rows 100, 101 are superseded by row 102
+    t[-2] = t[-1]  # the last-but-one row too
+    res = run_attitude(t, sim.gyr, t, sim.acc, t, sim.mag, smoother=True, full_cov=True)
+    nan_rows = np.flatnonzero(np.isnan(res.q).any(axis=1))
+    assert nan_rows.tolist() == [100, 101, t.size - 2]
+    for arr in (res.bias, res.P_diag):
+        assert np.flatnonzero(np.isnan(arr).any(axis=1)).tolist() == nan_rows.tolist()
+    assert res.P is not None
+    assert np.flatnonzero(np.isnan(res.P).any(axis=(1, 2))).tolist() == nan_rows.tolist()
+    assert res.q_smooth is not None and res.P_diag_smooth is not None
+    assert np.all(np.isfinite(res.q_smooth)) and np.all(np.isfinite(res.P_diag_smooth))
+    assert np.array_equal(res.q_smooth[100], res.q_smooth[99])
