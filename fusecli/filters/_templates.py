@@ -69,7 +69,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
     Hm = np.zeros((mm, n))
     nzi = np.zeros((mm, ne + 1), dtype=np.int64)
     qws = np.zeros((_pr.NWS, n, n))
-    qiws = np.zeros(3 * n, dtype=np.int64)
+    qiws = np.zeros(4 * n + 4, dtype=np.int64)
     qst = np.zeros(2)
     rdiag = np.zeros(R.shape[0], dtype=np.bool_)
     for s in range(R.shape[0]):
@@ -215,7 +215,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     Bwm = np.zeros((n, nw))
     Fm = np.zeros((n, n))
     qws = np.zeros((_pr.NWS, n, n))
-    qiws = np.zeros(3 * n, dtype=np.int64)
+    qiws = np.zeros(4 * n + 4, dtype=np.int64)
     qst = np.zeros(2)
     needF = qmeth == 1
     needA = qmeth == 2 or (route == 1 and needF)

@@ -54,7 +54,7 @@ NWS = 8  # work planes of ``discrete_q_ws``
 
 def q_work(n: int) -> tuple[Array, Array, Array]:
     """Work arrays of ``discrete_q_ws`` for an n-state model: (ws, iws, st)."""
-    return np.zeros((NWS, n, n)), np.zeros(3 * n, dtype=np.int64), np.zeros(2)
+    return np.zeros((NWS, n, n)), np.zeros(4 * n + 4, dtype=np.int64), np.zeros(2)
 
 
 @njit(cache=True)
@@ -63,7 +63,7 @@ def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
     """Discrete process-noise covariance into ``out`` (n×n); W1, W2 are n×n work arrays."""
     n = out.shape[0]
     ws = np.zeros((NWS, n, n))
-    iws = np.zeros(3 * n, dtype=np.int64)
+    iws = np.zeros(4 * n + 4, dtype=np.int64)
     st = np.zeros(2)
     discrete_q_ws(method, A, Bw, F, qw, T, out, W1, W2, ws, iws, st)
 
@@ -144,30 +144,30 @@ def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: floa
     if _same_as_last(A, Bw, T, ws, st):
         return
     _remember(A, Bw, T, ws, st)
-    # connected components of the pattern of A and Q_c
-    par = iws[0:n]
-    mem = iws[n:2 * n]
+    # blocks: connected components of the pattern of A and Q_c. The partition (labels
+    # iws[0:n], members grouped by block iws[n:2n], block offsets iws[2n:3n+1], count
+    # iws[3n+1], valid flag iws[3n+2]) is kept while the pattern stays inside it.
+    lab = iws[0:n]
+    order = iws[n:2 * n]
+    off = iws[2 * n:3 * n + 1]
+    valid = iws[3 * n + 2] == 1
+    if valid:
+        for i in range(n):
+            li = lab[i]
+            for j in range(n):
+                if (A[i, j] != 0.0 or W1[i, j] != 0.0) and lab[j] != li:
+                    valid = False
+                    break
+            if not valid:
+                break
+    if not valid:
+        _partition(A, W1, iws)
     for i in range(n):
-        par[i] = i
-    for i in range(n):
-        for j in range(n):
-            if i != j and (A[i, j] != 0.0 or W1[i, j] != 0.0):
-                ri = _find(par, i)
-                rj = _find(par, j)
-                if ri != rj:
-                    par[max(ri, rj)] = min(ri, rj)
-    for i in range(n):
-        par[i] = _find(par, i)
         for j in range(n):
             out[i, j] = 0.0
-    for r in range(n):
-        if par[r] != r:
-            continue
-        k = 0
-        for i in range(r, n):
-            if par[i] == r:
-                mem[k] = i
-                k += 1
+    for blk in range(iws[3 * n + 1]):
+        mem = order[off[blk]:off[blk + 1]]
+        k = off[blk + 1] - off[blk]
         qnz = False
         anz = False
         for a in range(k):
@@ -192,6 +192,40 @@ def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: floa
         for a in range(k):
             for b in range(k):
                 out[mem[a], mem[b]] = Ob[a, b]
+
+
+@njit(cache=True)
+def _partition(A: Array, W1: Array, iws: Array) -> None:
+    """Connected components of the non-zero pattern of A and W1 into iws (see caller)."""
+    n = A.shape[0]
+    par = iws[0:n]
+    order = iws[n:2 * n]
+    off = iws[2 * n:3 * n + 1]
+    for i in range(n):
+        par[i] = i
+    for i in range(n):
+        for j in range(n):
+            if i != j and (A[i, j] != 0.0 or W1[i, j] != 0.0):
+                ri = _find(par, i)
+                rj = _find(par, j)
+                if ri != rj:
+                    par[max(ri, rj)] = min(ri, rj)
+    for i in range(n):
+        par[i] = _find(par, i)
+    nb = 0
+    c = 0
+    for r in range(n):
+        if par[r] != r:
+            continue
+        off[nb] = c
+        for i in range(r, n):
+            if par[i] == r:
+                order[c] = i
+                c += 1
+        nb += 1
+    off[nb] = c
+    iws[3 * n + 1] = nb
+    iws[3 * n + 2] = 1
 
 
 @njit(cache=True)

@@ -19,6 +19,7 @@ The continuous A matrices and the X updates are correct as printed.
 from __future__ import annotations
 
 import cmath
+import math
 
 import numpy as np
 from numba import njit
@@ -209,9 +210,40 @@ def ct_polar_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
 
 
 @njit(cache=True)
+def _phi0_imag(th: float) -> tuple[float, float]:
+    """``φ₀(iθ) = sin θ/θ + i (1 − cos θ)/θ`` (real, imaginary), series for |θ| < ½."""
+    if abs(th) >= 0.5:
+        return math.sin(th) / th, (1.0 - math.cos(th)) / th
+    t2 = th * th
+    re = 1.0
+    im = 0.5
+    tr = 1.0   # θ^{2k}/(2k+1)!
+    ti = 0.5   # θ^{2k}/(2k+2)!
+    for k in range(1, 12):
+        tr *= -t2 / ((2 * k) * (2 * k + 1))
+        ti *= -t2 / ((2 * k + 1) * (2 * k + 2))
+        re += tr
+        im += ti
+        if abs(tr) < 1e-18:
+            break
+    return re, im * th
+
+
+@njit(cache=True)
 def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
-    """``out = ct_polar_f(x, u, w, T, p)`` without allocating."""
+    """``out = ct_polar_f(x, u, w, T, p)`` without allocating (real arithmetic for w = 0)."""
     v, h, om = x[2], x[3], x[4]
+    if w[0] == 0.0 and w[1] == 0.0:
+        a, b = _phi0_imag(om * T)
+        c = math.cos(h)
+        s = math.sin(h)
+        vt = v * T
+        out[0] = x[0] + vt * (c * a - s * b)
+        out[1] = x[1] + vt * (s * a + c * b)
+        out[2] = v
+        out[3] = h + om * T
+        out[4] = om
+        return
     p0, p1, p2 = phi012_fast(1j * om * T)
     eh = cmath.exp(1j * h)
     P = complex(x[0], x[1]) + v * T * eh * p0
