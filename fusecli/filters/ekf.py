@@ -211,36 +211,43 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
         return 1, nis
     for i in range(ne):
         d[i] = 0.0
+    ub = W[ne, 0:ne]  # u of the current component, contiguous (the K rows are unused here)
+    for i in range(ne):
+        ub[i] = U[i, 0]
     for a in range(m):
         c = nzi[a, ne]
         if a > 0:
+            # u = P hᵀ from the upper triangle (only it is kept current between components)
             for i in range(ne):
-                sa = 0.0
-                for t in range(c):
-                    k = nzi[a, t]
-                    sa += P[i, k] * He[a, k]
-                U[i, a] = sa
+                ub[i] = 0.0
+            for t in range(c):
+                k = nzi[a, t]
+                hk = He[a, k]
+                for i in range(k):
+                    ub[i] += P[i, k] * hk
+                for i in range(k, ne):
+                    ub[i] += P[k, i] * hk
         s = R[a, a]
         hd = 0.0
         for t in range(c):
             k = nzi[a, t]
-            s += He[a, k] * U[k, a]
+            s += He[a, k] * ub[k]
             hd += He[a, k] * d[k]
         if not s > 0.0:
             return -1, np.nan
         inn = nu[a] - hd
         inv = 1.0 / s
         for i in range(ne):
-            ui = U[i, a]
+            ui = ub[i]
             ki = ui * inv
             d[i] += ki * inn
             # Joseph: P − K uᵀ − u Kᵀ + s K Kᵀ, row i as P_ij − k_i u_j + (s k_i − u_i) k_j
-            ci = s * ki - ui
+            ci = (s * ki - ui) * inv
             for j in range(i, ne):
-                uj = U[j, a]
-                v = P[i, j] - ki * uj + ci * (uj * inv)
-                P[i, j] = v
-                P[j, i] = v
+                P[i, j] += ci * ub[j] - ki * ub[j]
+    for i in range(ne):
+        for j in range(i + 1, ne):
+            P[j, i] = P[i, j]
     boxplus(x, d, qs, xtmp)
     for i in range(x.shape[0]):
         x[i] = xtmp[i]
