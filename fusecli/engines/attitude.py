@@ -87,17 +87,22 @@ def quaternion_std(q: np.ndarray, att_std: np.ndarray) -> np.ndarray:
 
     q_true = Exp(δθ) ⊗ q ⇒ δq = ½ (0, δθ) ⊗ q = M(q) δθ, std_i = √(Σ_j M_ij² σ_j²).
     """
-    w, x, y, z = q.T
-    rows = (np.stack([-x, -y, -z], 1), np.stack([w, z, -y], 1),
-            np.stack([-z, w, x], 1), np.stack([y, -x, w], 1))
-    var = att_std**2
-    return np.column_stack([0.5 * np.sqrt(np.sum(r * r * var, axis=1)) for r in rows])
+    w, x, y, z = (q[:, i] ** 2 for i in range(4))
+    v0, v1, v2 = (att_std[:, i] ** 2 for i in range(3))
+    out = np.empty((q.shape[0], 4))
+    out[:, 0] = x * v0 + y * v1 + z * v2  # rows of M²: (x y z), (w z y), (z w x), (y x w)
+    out[:, 1] = w * v0 + z * v1 + y * v2
+    out[:, 2] = z * v0 + w * v1 + x * v2
+    out[:, 3] = y * v0 + x * v1 + w * v2
+    np.sqrt(out, out=out)
+    out *= 0.5
+    return out
 
 
-def output_indices(t_ns: np.ndarray, rate: float | None) -> np.ndarray:
-    """Indices of the samples kept for an output rate (all samples when rate is None)."""
+def output_indices(t_ns: np.ndarray, rate: float | None) -> np.ndarray | slice:
+    """Indices of the samples kept for an output rate (a whole slice when rate is None)."""
     if rate is None:
-        return np.arange(t_ns.size)
+        return slice(None)
     tick = np.floor((t_ns - t_ns[0]) * 1e-9 * rate).astype(np.int64)
     return np.flatnonzero(np.concatenate(([True], np.diff(tick) > 0)))
 
@@ -116,8 +121,11 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         res.q, res.bias, res.P_diag)
     keep = output_indices(res.t_ns, cfg.output.rate)
     q, b, pd = q[keep], b[keep], pd[keep]
-    att_std, bias_std = np.sqrt(pd[:, :3]), np.sqrt(pd[:, 3:6])
-    std = np.column_stack([quaternion_std(q, att_std), bias_std])
+    std = np.empty((q.shape[0], 7))
+    np.sqrt(pd[:, :6], out=std[:, 1:7])  # attitude-error σ (temporarily), then bias σ
+    att_std = std[:, 1:4].copy()
+    bias_std = std[:, 4:7]
+    std[:, :4] = quaternion_std(q, att_std)
     sensors = {
         "acc": SensorStats("acc", res.t_acc_ns, res.nis_acc, res.acc_rejected,
                            chi2_quantile(1 - p.acc_gate_alpha, 3) if p.acc_gate_alpha else np.nan,
