@@ -81,9 +81,9 @@ def _into_name(fn: Callable[..., object], suffix: str) -> tuple[str, str] | None
     return (mod, name + suffix) if target is not None else None
 
 
-def _calls(kind: str, k: int, alias: str, fn: Callable[..., object], suffix: str,
+def _calls(k: int, alias: str, fn: Callable[..., object], suffix: str,
            imports: list[str]) -> str:
-    """Call text of kernel slot (alias, k) writing into its preallocated output."""
+    """Import the in-place variant of slot (alias, k) if it exists; "i" when it does."""
     into = _into_name(fn, suffix)
     if into is not None:
         imports.append(f"from {into[0]} import {into[1]} as {alias}i{k}")
@@ -108,19 +108,19 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}{k}")
         f, jac, A, Bw = kern
-        fi = _calls(kind, k, "_f", f, "_into", imports)
-        ji = _calls(kind, k, "_jac", jac, "_F_into", imports)
-        ai = _calls(kind, k, "_A", A, "_into", imports)
-        bi = _calls(kind, k, "_Bw", Bw, "_into", imports)
-        ri = _calls(kind, k, "_fr", f, "_rows_into", imports) if kind == "pf" else ""
+        fi = _calls(k, "_f", f, "_into", imports)
+        ji = _calls(k, "_jac", jac, "_F_into", imports)
+        ai = _calls(k, "_A", A, "_into", imports)
+        bi = _calls(k, "_Bw", Bw, "_into", imports)
+        ri = _calls(k, "_fr", f, "_rows_into", imports) if kind == "pf" else ""
         mcalls.append((fi, ji, ai, bi, ri))
     scalls = []
     for k, (h, H) in enumerate(sensors):
         for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
             mod, name = _ref(fn)
             imports.append(f"from {mod} import {name} as {alias}")
-        scalls.append((_calls(kind, k, "_h", h, "_into", imports),
-                       _calls(kind, k, "_H", H, "_into", imports)))
+        scalls.append((_calls(k, "_h", h, "_into", imports),
+                       _calls(k, "_H", H, "_into", imports)))
     body, width = _FPROP[kind]
     ind = " " * width
     xs = "xm" if kind == "pf" else "x"

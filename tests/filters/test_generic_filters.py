@@ -192,6 +192,27 @@ def test_compiled_process_noise_matches_model_Q() -> None:
 
 
 
+def test_process_noise_reuse_and_block_partition_follow_the_model() -> None:
+    """Q̄ is reused only for a repeated (A, B_w, T); a new coupling rebuilds the blocks."""
+    from fusecli.filters.process import discrete_q_ws, q_work
+    from fusecli.models.sampling import van_loan
+
+    m = create_model("rigid_body", {"noise": 0.7})
+    x = m.normalize(m.default_state() + 0.1)
+    u = np.zeros(0)
+    n = m.n
+    ws, iws, st = q_work(n)
+    out, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    qw = np.ascontiguousarray(m.noise_psd, dtype=np.float64)
+    A, Bw = m.A(x, u), m.Bw(x, u)
+    A2 = A.copy()
+    A2[0, 9] = 0.3  # couples a kinematic block with the attitude block
+    for Am, T in ((A, 0.01), (A, 0.01), (A, 0.02), (A2, 0.02), (A2, 0.02), (A, 0.02)):
+        discrete_q_ws(2, Am, Bw, Am, qw, T, out, W1, W2, ws, iws, st)
+        ref = van_loan(Am, Bw, np.diag(qw), T)[1]
+        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
 def _into(fn, suffix: str):
     import importlib
 
