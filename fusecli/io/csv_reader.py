@@ -86,6 +86,7 @@ def read_canonical_csv(data: bytes | Path, source: str) -> SensorLog:
             hint="describe the layout in a mapping file and pass it with --input",
         )
     t_ns = _time_ns(table, table.names[0], 1.0 if table.names[0] == "t_ns" else 1e9, source)
+    table.uses = {c: 1 for c in table.names}
     log = SensorLog(sources=[source])
     for stream, cols in canonical_stream_columns(table.names).items():
         unit = STREAM_DEFAULTS.get(stream, ("1", None))[0]
@@ -207,6 +208,10 @@ def read_mapped_csv(data: bytes | Path, source: str, entry: YDict, defaults: YDi
             err.args = (err.one_line(),)
         raise
     t_ns = _time_ns(table, time_col, factor_ns, source)
+    table.uses = {}
+    for _, _, _, cols in specs:
+        for c in cols:
+            table.uses[c] = table.uses.get(c, 0) + 1
     log = SensorLog(sources=[source])
     for name, node, comps, cols in specs:
         factors, unit = _stream_factors(name, node, len(comps))
@@ -330,3 +335,14 @@ def _add_stream(log: SensorLog, table: Table, t_ns: np.ndarray, name: str, comps
         t, v = t[changed], v[changed]
     log.add(name, make_stream(name, t, v, comps, unit, frame=frame, source=table.source,
                               warnings=log.warnings), source=table.source)
+    _release(table, cols)
+
+
+def _release(table: Table, cols: list[str]) -> None:
+    """Drop columns no later stream needs, so their parse buffers are freed as we go (peak
+    memory ≈ the table plus one stream instead of the table plus every stream)."""
+    for c in cols:
+        table.uses[c] = table.uses.get(c, 1) - 1
+        if table.uses[c] <= 0:
+            table.columns.pop(c, None)
+            table.missing.pop(c, None)

@@ -12,7 +12,7 @@ import contextlib
 import csv
 import io
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +34,7 @@ class Table:
     missing: dict[str, np.ndarray]
     first_data_line: int  # 1-based line number of the first data row in the file
     delimiter: str
+    uses: dict[str, int] = field(default_factory=dict)  # readers: streams still to use a column
 
     @property
     def n_rows(self) -> int:
