@@ -50,32 +50,6 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
     pos = group(("x", "y", "z"), ("px", "py", "pz"), ("pos_x", "pos_y", "pos_z"),
                 ("px", "py"), ("x", "y"), ("pos_x", "pos_y"))
     return t, q, pos, cols
-    from fusecli.io.table import read_table
-
-    table = read_table(p, str(p), int_columns=("t_ns",))
-    cols = table.columns
-    if "t_ns" in cols:
-        t = cols["t_ns"].astype(np.int64)
-    elif "t" in cols:
-        t = np.round(cols["t"] * 1e9).astype(np.int64)
-    else:
-        raise InputError("no time column 't' or 't_ns'", where=str(p))
-
-    def group(names: list[str]) -> np.ndarray | None:
-        for prefix in ("", "ori_", "pos_"):
-            full = [prefix + n for n in names]
-            if all(n in cols for n in full):
-                rows = np.column_stack([cols[n] for n in full])
-                return rows
-        return None
-
-    q = group(["qw", "qx", "qy", "qz"])
-    if q is None:
-        q = group(["w", "x", "y", "z"])
-    pos = group(["x", "y", "z"]) if "qw" in cols or "x" in cols else None
-    if "ori_w" in cols and pos is not None and "pos_x" not in cols:
-        pos = None
-    return t, q, pos
 
 
 @click.command("evaluate")
