@@ -3,7 +3,9 @@
 Sections (all optional except ``model``; defaults make short configs work)::
 
     input:        how to read the log: format + mapping (see fusecli.io.csv_reader)
-    calibration:  file: calib.yaml | auto: true | inline values (gyr_bias, acc, mag, wheels)
+    calibration:  file: calib.yaml | auto: true | inline sections of the calibration document
+                  (gyr: {offset}, acc: {offset, sensitivity, misalignment}, mag: {hard_iron,
+                  soft_iron}, wheels: {nominal_radius, radius: {rl, rr}})
     model:        name: <registry name or 'attitude'>, params: {...}
     sensors:      <stream>: {role: input|measurement, model: <sensor model>, std: …, gate: …,
                              params: {...}}
@@ -50,7 +52,7 @@ DEFAULTS: dict[str, Any] = {
     "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": None, "tum": True,
                "csv": True, "covariance": "diag"},
 }
-_CAL_KEYS = {"file", "auto", "gyr_bias", "acc", "mag", "wheels", "noise"}
+_CAL_KEYS = {"file", "auto", "gyr", "acc", "mag", "wheels"}
 _MODEL_KEYS = {"name", "params"}
 _SENSOR_KEYS = {"role", "model", "stream", "std", "noise", "gate", "params", "components"}
 _FILTER_KEYS = {"type", "smoother", "max_dt", "init", "attitude", "ukf", "pf", "gate"}

@@ -51,6 +51,12 @@ def load_calibration_for(cfg: Config, log: SensorLog, calibration: str | IO[str]
         calib = load_calibration(source)
         say("calibration: loaded")
         return calib
+    inline = {k: v for k, v in cfg.calibration.items() if k in ("gyr", "acc", "mag", "wheels")}
+    if inline:
+        from fusecli.calibration.result import from_dict
+
+        say("calibration: inline values of the config")
+        return from_dict({"fuse_calibration": 1, **inline}, f"{cfg.source}: calibration")
     if cfg.calibration.get("auto"):
         from fusecli.calibration.pipeline import calibrate_log
 

@@ -149,3 +149,20 @@ def test_calibrate_pipe_into_run(tmp_path, repo, shared_data):
     report = json.loads((out / "report.json").read_text())
     assert report["calibration"]["gyr"]["offset"] != [0.0, 0.0, 0.0]
     assert "mag" in report["calibration"]
+
+
+def test_inline_calibration(tmp_path, repo):
+    # a gyro offset given inline in the config is subtracted before the filter runs
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text((repo / "configs/imu.yaml").read_text()
+                   + "calibration:\n  gyr: {offset: [0.01, -0.02, 0.03]}\n")
+    out = tmp_path / "o"
+    r = run_cli(["run", str(cfg), str(repo / "sample_logs/phone.csv"), "-o", str(out), "-q"])
+    assert r.code == 0, r.err
+    report = json.loads((out / "report.json").read_text())
+    np.testing.assert_allclose(report["calibration"]["gyr"]["offset"], [0.01, -0.02, 0.03])
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((repo / "configs/imu.yaml").read_text()
+                   + "calibration:\n  mag: {hard_iron: [1, 2]}\n")
+    r = run_cli(["run", str(bad), str(repo / "sample_logs/phone.csv"), "-o", str(out), "-q"])
+    assert r.code == 2 and "hard_iron" in r.err
