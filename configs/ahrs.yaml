@@ -9,8 +9,8 @@ model:
   name: attitude
 sensors:
   gyr: {role: input}
-  acc: {gate: 0.999}
-  mag: {gate: 0.9999}
+  acc: {gate: 0.99}          # χ² gate at 1 % false alarms (the tuned default)
+  mag: {gate: 0.9999}        # 0.01 % (the tuned default): long disturbances are re-referenced
 filter:
   type: ekf
   smoother: rts

@@ -5,7 +5,7 @@ model:
   name: attitude
 sensors:
   gyr: {role: input}
-  acc: {gate: 0.999}
+  acc: {gate: 0.99}          # χ² gate at 1 % false alarms (the tuned default)
 filter:
   type: ekf
   smoother: rts
