@@ -46,6 +46,29 @@ Array = np.ndarray
 
 
 @njit(cache=True)
+def innovation_test(S: Array, y: Array, yhat: Array, nu: Array, L: Array, tmp: Array,
+                    thr: float) -> tuple[int, float]:
+    """Symmetrise S, form ν = y − ŷ, factor S = L Lᵀ and test the NIS νᵀS⁻¹ν against ``thr``.
+
+    Returns (status, NIS): 0 accepted, 1 rejected by the gate (thr > 0), −1 S not positive
+    definite (NIS NaN).
+    """
+    m = yhat.shape[0]
+    for a in range(m):
+        for b in range(a + 1, m):
+            v = 0.5 * (S[a, b] + S[b, a])
+            S[a, b] = v
+            S[b, a] = v
+        nu[a] = y[a] - yhat[a]
+    if not chol(S, L):
+        return -1, np.nan
+    nis = chol_quad(L, nu, tmp)
+    if thr > 0.0 and nis > thr:
+        return 1, nis
+    return 0, nis
+
+
+@njit(cache=True)
 def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, thr: float,
                qs: int, W: Array, xtmp: Array) -> tuple[int, float]:
     """Joseph-form EKF update in place; returns (status, NIS).
@@ -80,17 +103,9 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
                 if h != 0.0:
                     s += h * U[k, b]
             S[a, b] = s
-    for a in range(m):
-        for b in range(a + 1, m):
-            v = 0.5 * (S[a, b] + S[b, a])
-            S[a, b] = v
-            S[b, a] = v
-        nu[a] = y[a] - yhat[a]
-    if not chol(S, L):
-        return -1, np.nan
-    nis = chol_quad(L, nu, tmp)
-    if thr > 0.0 and nis > thr:
-        return 1, nis
+    st, nis = innovation_test(S, y, yhat, nu, L, tmp, thr)
+    if st != 0:
+        return st, nis
     # Kᵀ = S⁻¹ Uᵀ, stored transposed in Kt (ne × m): solve row by row
     KT = np.empty((m, ne))
     for a in range(m):
@@ -198,17 +213,9 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
                 k = nzi[a, t]
                 sab += He[a, k] * U[k, b]
             S[a, b] = sab
-    for a in range(m):
-        for b in range(a + 1, m):
-            v = 0.5 * (S[a, b] + S[b, a])
-            S[a, b] = v
-            S[b, a] = v
-        nu[a] = y[a] - yhat[a]
-    if not chol(S, L):
-        return -1, np.nan
-    nis = chol_quad(L, nu, tmp)
-    if thr > 0.0 and nis > thr:
-        return 1, nis
+    st, nis = innovation_test(S, y, yhat, nu, L, tmp, thr)
+    if st != 0:
+        return st, nis
     for i in range(ne):
         d[i] = 0.0
     ub = W[ne, 0:ne]  # u of the current component, contiguous (the K rows are unused here)
