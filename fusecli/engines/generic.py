@@ -286,7 +286,7 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         if bias in motion.state_names:
             j = motion.state_names.index(bias)
             k = 1 if bias == "bgz" else 3
-            result.biases[bias.rstrip("_x")] = (x[:, j:j + k], std[:, j:j + k])
+            result.biases[bias.removesuffix("_x")] = (x[:, j:j + k], std[:, j:j + k])
     report.update({"gaps": len(res.gaps), "counts": res.counts,
                    "motion_model": motion.name, "states": list(motion.state_names)})
     result.report.update(report)
