@@ -68,9 +68,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
     yh = np.zeros(mm)
     Hm = np.zeros((mm, n))
     nzi = np.zeros((mm, ne + 1), dtype=np.int64)
-    qws = np.zeros((_pr.NWS, n, n))
-    qiws = np.zeros(4 * n + 4, dtype=np.int64)
-    qst = np.zeros(2)
+    qws, qiws, qst = _pr.q_work_nb(n, nw)
     rdiag = np.zeros(R.shape[0], dtype=np.bool_)
     for s in range(R.shape[0]):
         rdiag[s] = _ekf.is_diagonal(R[s, :mlen[s], :mlen[s]])
@@ -145,7 +143,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
             _la.copy2(sm_Pf[e], P)
         o = ev_out[e]
         if o >= 0:
-            _lp.record(o, x, P, full_cov, out_x, out_P, truth, out_nees, qs, wk)
+            _lp.record(o, x, P, full_cov, out_x, out_P, truth, out_nees, qs, wk[24], L, xtmp)
     return -1, 0
 '''
 
@@ -214,9 +212,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     Am = np.zeros((n, n))
     Bwm = np.zeros((n, nw))
     Fm = np.zeros((n, n))
-    qws = np.zeros((_pr.NWS, n, n))
-    qiws = np.zeros(4 * n + 4, dtype=np.int64)
-    qst = np.zeros(2)
+    qws, qiws, qst = _pr.q_work_nb(n, nw)
     needF = qmeth == 1
     needA = qmeth == 2 or (route == 1 and needF)
     wl = np.empty(npart)
@@ -275,7 +271,8 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
         ev_flag[e] = flag
         o = ev_out[e]
         if o >= 0:
-            _lp.record(o, xm, Pm, full_cov, out_x, out_P, truth, out_nees, -1, wk)
+            _lp.record(o, xm, Pm, full_cov, out_x, out_P, truth, out_nees, -1, wk[24], wk[18],
+                       wk[11])
     return -1, 0
 '''
 

@@ -19,6 +19,8 @@ O(n²m), never O(n³).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -31,7 +33,7 @@ from fusecli.filters.linalg import (
     copy2,
     diag_ok,
     matmul_into,
-    sandwich,
+    sandwich_inplace,
     symmetrize,
 )
 from fusecli.filters.manifold import (
@@ -74,7 +76,7 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
     """Joseph-form EKF update in place; returns (status, NIS).
 
     status 0: applied; 1: rejected by the gate; −1: innovation covariance not PD.
-    W is a work array of shape (≥ 6 + 2·ne, ne) (see ``update_work``).
+    W is a work array of ≥ 2·n_e + 3m + 3 rows of ≥ max(n_e, m) columns (``update_work``).
     """
     m = yhat.shape[0]
     ne = P.shape[0]
@@ -107,7 +109,7 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
     if st != 0:
         return st, nis
     # Kᵀ = S⁻¹ Uᵀ, stored transposed in Kt (ne × m): solve row by row
-    KT = np.empty((m, ne))
+    KT = W[2 * ne + 2 * m + 3:2 * ne + 3 * m + 3, 0:ne]
     for a in range(m):
         for i in range(ne):
             KT[a, i] = U[i, a]
@@ -158,8 +160,8 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
 
 
 def update_work(ne: int, mmax: int) -> Array:
-    """Work array for ``ekf_update`` (and the UKF update)."""
-    return np.zeros((2 * ne + 2 * mmax + 3, max(ne, mmax, 1)))
+    """Work array for ``ekf_update``, ``ekf_update_seq`` (and the UKF update)."""
+    return np.zeros((2 * ne + 3 * mmax + 4, max(ne, mmax, 1)))
 
 
 @njit(cache=True)
@@ -180,60 +182,60 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
 
     NIS (and the gate) use the full ``S = Hₑ P Hₑᵀ + R`` before any change; then for each
     component a (``h = Hₑ[a]``, ``u = P hᵀ``, ``s = h u + R_aa``, ``K = u/s``, innovation
-    corrected by the state change so far, ``ν_a − h d``): ``d += K ν̃_a`` and the Joseph form
-    ``P ← P − K uᵀ − u Kᵀ + s K Kᵀ`` (upper half, mirrored). Equal to the batch update in
-    exact arithmetic; O(m·n_e²) with sparse h. nzi: int work array (≥ m, ≥ n_e + 1).
+    corrected by the state change so far, ``ν_a − h d``): ``d += K ν̃_a`` and
+    ``P ← P − K uᵀ − u Kᵀ + s K Kᵀ = P − u uᵀ/s`` (the Joseph form of a scalar update with
+    the optimal gain), as ``P −= v vᵀ``, ``v = u/√s``, on whole rows of P (contiguous,
+    vectorised; exactly symmetric, as ``v_i v_j = v_j v_i`` in IEEE arithmetic). Equal to
+    the batch update in exact arithmetic; O(m·n_e²).
+    W: work array of ≥ 3m + 4 rows of ≥ n_e columns; nzi: int work (≥ m, ≥ n_e + 1).
     """
     m = yhat.shape[0]
     ne = P.shape[0]
-    U = W[0:ne, 0:m]            # P Heᵀ (column a, then the current u)
-    S = W[2 * ne:2 * ne + m, 0:m]
-    L = W[2 * ne + m:2 * ne + 2 * m, 0:m]
-    nu = W[2 * ne + 2 * m, 0:m]
-    tmp = W[2 * ne + 2 * m + 1, 0:m]
-    d = W[2 * ne + 2 * m + 2, 0:ne]
-    # U = P Heᵀ (skip zeros of He); nzi[a, :c] = non-zero columns of He[a], nzi[a, ne] = c
-    for i in range(ne):
-        for a in range(m):
-            U[i, a] = 0.0
+    U = W[0:m, 0:ne]            # row a: u_a = P h_aᵀ = Σ_k h_ak P[k, :] (P symmetric)
+    S = W[m:2 * m, 0:m]
+    L = W[2 * m:3 * m, 0:m]
+    nu = W[3 * m, 0:m]
+    tmp = W[3 * m + 1, 0:m]
+    d = W[3 * m + 2, 0:ne]
+    ub = W[3 * m + 3, 0:ne]
     for a in range(m):
         c = 0
+        Ua = U[a]
+        for i in range(ne):
+            Ua[i] = 0.0
         for k in range(ne):
             h = He[a, k]
             if h != 0.0:
                 nzi[a, c] = k
                 c += 1
+                Pk = P[k]
                 for i in range(ne):
-                    U[i, a] += P[i, k] * h
+                    Ua[i] += h * Pk[i]
         nzi[a, ne] = c
     for a in range(m):
         for b in range(m):
             sab = R[a, b]
             for t in range(nzi[a, ne]):
                 k = nzi[a, t]
-                sab += He[a, k] * U[k, b]
+                sab += He[a, k] * U[b, k]
             S[a, b] = sab
     st, nis = innovation_test(S, y, yhat, nu, L, tmp, thr)
     if st != 0:
         return st, nis
     for i in range(ne):
         d[i] = 0.0
-    ub = W[ne, 0:ne]  # u of the current component, contiguous (the K rows are unused here)
-    for i in range(ne):
-        ub[i] = U[i, 0]
+        ub[i] = U[0, i]
     for a in range(m):
         c = nzi[a, ne]
-        if a > 0:
-            # u = P hᵀ from the upper triangle (only it is kept current between components)
+        if a > 0:  # u of this component from the current (updated) P
             for i in range(ne):
                 ub[i] = 0.0
             for t in range(c):
                 k = nzi[a, t]
                 hk = He[a, k]
-                for i in range(k):
-                    ub[i] += P[i, k] * hk
-                for i in range(k, ne):
-                    ub[i] += P[k, i] * hk
+                Pk = P[k]
+                for i in range(ne):
+                    ub[i] += hk * Pk[i]
         s = R[a, a]
         hd = 0.0
         for t in range(c):
@@ -242,19 +244,17 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
             hd += He[a, k] * d[k]
         if not s > 0.0:
             return -1, np.nan
-        inn = nu[a] - hd
-        inv = 1.0 / s
+        g = (nu[a] - hd) / s
         for i in range(ne):
-            ui = ub[i]
-            ki = ui * inv
-            d[i] += ki * inn
-            # Joseph: P − K uᵀ − u Kᵀ + s K Kᵀ, row i as P_ij − k_i u_j + (s k_i − u_i) k_j
-            ci = (s * ki - ui) * inv
-            for j in range(i, ne):
-                P[i, j] += ci * ub[j] - ki * ub[j]
-    for i in range(ne):
-        for j in range(i + 1, ne):
-            P[j, i] = P[i, j]
+            d[i] += ub[i] * g
+        r = 1.0 / math.sqrt(s)  # P −= v vᵀ with v = u/√s: exactly symmetric in IEEE
+        for i in range(ne):
+            ub[i] *= r
+        for i in range(ne):
+            vi = ub[i]
+            Pi = P[i]
+            for j in range(ne):
+                Pi[j] -= vi * ub[j]
     boxplus(x, d, qs, xtmp)
     for i in range(x.shape[0]):
         x[i] = xtmp[i]
@@ -271,13 +271,12 @@ def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn:
     quaternion of an additive-form state onto the unit sphere.
     """
     normalize_quat(xn, qs)
-    jac_to_err(F, x, xn, qs, Ene, Fe)
+    jac_to_err(F, x, xn, qs, Fne, Fe)
     cov_to_err(Qf, xn, qs, Fne, Ene, Qe)
     if smooth:
         matmul_into(Fe, Phi, Pn)
         copy2(Phi, Pn)
-    sandwich(Fe, P, Qe, Pn, W, nz, cnt)
-    copy2(P, Pn)
+    sandwich_inplace(Fe, P, Qe, W, Pn, nz, cnt)
     copy1(x, xn)
     normalize_quat(x, qn)
     return all_finite(x) and diag_ok(P)

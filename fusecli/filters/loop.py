@@ -45,7 +45,7 @@ def work(n: int, ne: int, nw: int, mmax: int) -> tuple:
         np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)),         # 3 Fne, 4 Ene, 5 Qe
         np.zeros((ne, ne)), np.zeros((ne, ne), dtype=np.int64),           # 6 Pn, 7 nz
         np.zeros(ne, dtype=np.int64), np.zeros(1),                        # 8 cnt, 9 nis
-        np.zeros((2 * ne + 2 * mm + 3, max(ne, mm))), np.zeros(n),        # 10 upd, 11 xtmp
+        np.zeros((2 * ne + 3 * mm + 4, max(ne, mm))), np.zeros(n),        # 10 upd, 11 xtmp
         np.zeros((mm, ne)), np.zeros((ns, n)), np.zeros((ns, n)),         # 12 He, 13 chi, 14 chin
         np.zeros((ns, ne)), np.zeros(ns), np.zeros(ns),                   # 15 Dn, 16 wm, 17 wc
         np.zeros((ne, ne)), np.zeros(n), np.zeros(1),                     # 18 L, 19 xm, 20 gamma
@@ -56,8 +56,12 @@ def work(n: int, ne: int, nw: int, mmax: int) -> tuple:
 
 @njit(cache=True)
 def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array,
-           truth: Array, out_nees: Array, qs: int, wk: tuple) -> None:
-    """Write output row o: state, covariance (full or diagonal), NEES if truth is present."""
+           truth: Array, out_nees: Array, qs: int, err: Array, L: Array, tmp: Array) -> None:
+    """Write output row o: state, covariance (full or diagonal), NEES if truth is present.
+
+    err (n_e), L (n_e × n_e) and tmp (≥ n_e) are work arrays. (Not the whole work tuple: a
+    tuple argument is passed by value, ~25 array structs per call — 0.6 µs measured.)
+    """
     ne = P.shape[0]
     for i in range(x.shape[0]):
         out_x[o, i] = x[i]
@@ -69,8 +73,6 @@ def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array
         for i in range(ne):
             out_P[o, i, 0] = P[i, i]
     if truth.shape[0] > 0 and np.isfinite(truth[o, 0]):
-        err = wk[24]
         boxminus(truth[o], x, qs, err)
-        L = wk[18]
         if chol(P, L):
-            out_nees[o] = chol_quad(L, err, wk[11][:ne])
+            out_nees[o] = chol_quad(L, err, tmp[:ne])

@@ -148,17 +148,77 @@ def left_Eplus(M: Array, x: Array, qs: int, out: Array) -> None:
 
 @njit(cache=True)
 def jac_to_err(F: Array, x: Array, xn: Array, qs: int, work: Array, out: Array) -> None:
-    """``out = E⁺(xn) F E(x)``; work is (n, n_e)."""
-    right_E(F, x, qs, work)
-    left_Eplus(work, xn, qs, out)
+    """``out = E⁺(xn) F E(x)`` in one pass (work: ≥ 3 rows of ≥ n columns)."""
+    n = F.shape[0]
+    if qs < 0:
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = F[i, j]
+        return
+    # G = E⁺(xn) rows of the quaternion: G[a, j] = 2 Σ_b S̄(xn)[b, a] F[qs + b, j]
+    w, qx, qy, qz = xn[qs], xn[qs + 1], xn[qs + 2], xn[qs + 3]
+    G = work
+    for j in range(n):
+        m0, m1, m2, m3 = F[qs, j], F[qs + 1, j], F[qs + 2, j], F[qs + 3, j]
+        G[0, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
+        G[1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
+        G[2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
+    for i in range(n - 1):
+        if qs <= i < qs + 3:
+            r = i - qs
+            src = G
+        else:
+            r = i if i < qs else i + 1
+            src = F
+        for j in range(qs):
+            out[i, j] = src[r, j]
+        for j in range(qs + 4, n):
+            out[i, j - 1] = src[r, j]
+        m0, m1, m2, m3 = src[r, qs], src[r, qs + 1], src[r, qs + 2], src[r, qs + 3]
+        out[i, qs] = 0.5 * (-m0 * qx + m1 * w + m2 * qz - m3 * qy)
+        out[i, qs + 1] = 0.5 * (-m0 * qy - m1 * qz + m2 * w + m3 * qx)
+        out[i, qs + 2] = 0.5 * (-m0 * qz + m1 * qy - m2 * qx + m3 * w)
 
 
 @njit(cache=True)
 def cov_to_err(Q: Array, xn: Array, qs: int, work: Array, work2: Array, out: Array) -> None:
-    """``out = E⁺(xn) Q E⁺(xn)ᵀ``; work (n_e, n) and work2 (n, n_e) are work arrays."""
-    left_Eplus(Q, xn, qs, work)
-    ne, n = work.shape
-    for i in range(n):
-        for j in range(ne):
-            work2[i, j] = work[j, i]
-    left_Eplus(work2, xn, qs, out)
+    """``out = E⁺(xn) Q E⁺(xn)ᵀ`` for symmetric Q in one pass (work: ≥ 3 rows of ≥ n columns;
+    work2 unused, kept for the call signature)."""
+    n = Q.shape[0]
+    if qs < 0:
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = Q[i, j]
+        return
+    w, qx, qy, qz = xn[qs], xn[qs + 1], xn[qs + 2], xn[qs + 3]
+    G = work
+    for j in range(n):
+        m0, m1, m2, m3 = Q[qs, j], Q[qs + 1, j], Q[qs + 2, j], Q[qs + 3, j]
+        G[0, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
+        G[1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
+        G[2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+    for i in range(n - 1):
+        if qs <= i < qs + 3:
+            a = i - qs
+            for j in range(qs):
+                out[i, j] = G[a, j]
+            for j in range(qs + 4, n):
+                out[i, j - 1] = G[a, j]
+            for c in range(3):
+                m0, m1, m2, m3 = G[a, qs], G[a, qs + 1], G[a, qs + 2], G[a, qs + 3]
+                if c == 0:
+                    v = -qx * m0 + w * m1 + qz * m2 - qy * m3
+                elif c == 1:
+                    v = -qy * m0 - qz * m1 + w * m2 + qx * m3
+                else:
+                    v = -qz * m0 + qy * m1 - qx * m2 + w * m3
+                out[i, qs + c] = 2.0 * v
+        else:
+            r = i if i < qs else i + 1
+            for j in range(qs):
+                out[i, j] = Q[r, j]
+            for j in range(qs + 4, n):
+                out[i, j - 1] = Q[r, j]
+            for c in range(3):
+                out[i, qs + c] = G[c, r]

@@ -49,22 +49,29 @@ def _qc(Bw: Array, qw: Array, out: Array) -> None:
                         out[i, j] += c * bj
 
 
-NWS = 8  # work planes of ``discrete_q_ws``
+_NWS0 = 9  # fixed work planes of ``discrete_q_ws``; then 2n + 1 planes of block coefficients
+_ST = 4  # leading entries of ``st``: T_prev, Q̄ reusable, Q_c cached, out layout valid
 
 
-def q_work(n: int) -> tuple[Array, Array, Array]:
-    """Work arrays of ``discrete_q_ws`` for an n-state model: (ws, iws, st)."""
-    return np.zeros((NWS, n, n)), np.zeros(4 * n + 4, dtype=np.int64), np.zeros(2)
+def q_work(n: int, nw: int | None = None) -> tuple[Array, Array, Array]:
+    """Work arrays of ``discrete_q_ws`` for an n-state model with nw noises: (ws, iws, st)."""
+    nw = n if nw is None else nw
+    return (np.zeros((_NWS0 + 2 * n + 1, n, max(n, nw))), np.zeros(7 * n + 8, dtype=np.int64),
+            np.zeros(_ST + nw))
+
+
+@njit(cache=True)
+def q_work_nb(n: int, nw: int) -> tuple[Array, Array, Array]:
+    """``q_work`` inside compiled code."""
+    return (np.zeros((_NWS0 + 2 * n + 1, n, max(n, nw))), np.zeros(7 * n + 8, dtype=np.int64),
+            np.zeros(_ST + nw))
 
 
 @njit(cache=True)
 def discrete_q(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
                out: Array, W1: Array, W2: Array) -> None:
     """Discrete process-noise covariance into ``out`` (n×n); W1, W2 are n×n work arrays."""
-    n = out.shape[0]
-    ws = np.zeros((NWS, n, n))
-    iws = np.zeros(4 * n + 4, dtype=np.int64)
-    st = np.zeros(2)
+    ws, iws, st = q_work_nb(out.shape[0], Bw.shape[1])
     discrete_q_ws(method, A, Bw, F, qw, T, out, W1, W2, ws, iws, st)
 
 
@@ -77,46 +84,65 @@ def _find(par: Array, i: int) -> int:
 
 
 @njit(cache=True)
-def _same_as_last(A: Array, Bw: Array, T: float, ws: Array, st: Array) -> bool:
-    """True when (A, B_w, T) equal the previous call's (then Q̄ in ``out`` is still valid)."""
+def _qc_cached(Bw: Array, qw: Array, ws: Array, st: Array, iws: Array) -> Array:
+    """``Q_c = B_w diag(qw) B_wᵀ`` in plane 8 of ws, recomputed only when B_w or qw changed.
+
+    A change also invalidates the block partition and the layout of ``out``.
+    """
     n, m = Bw.shape
-    if st[1] == 0.0 or m > n or not abs(T - st[0]) < 1e-9 * T:
-        return False
-    pa = ws[6]
+    Qc = ws[8, :, :n]
     pb = ws[7]
+    same = st[2] == 1.0
+    if same:
+        for j in range(m):
+            if qw[j] != st[_ST + j]:
+                same = False
+                break
+    if same:
+        for i in range(n):
+            for j in range(m):
+                if Bw[i, j] != pb[i, j]:
+                    same = False
+                    break
+            if not same:
+                break
+    if same:
+        return Qc
+    _qc(Bw, qw, Qc)
+    for i in range(n):
+        for j in range(m):
+            pb[i, j] = Bw[i, j]
+    for j in range(m):
+        st[_ST + j] = qw[j]
+    st[1] = 0.0
+    st[2] = 1.0
+    st[3] = 0.0
+    iws[3 * n + 2] = 0
+    return Qc
+
+
+@njit(cache=True)
+def _same_A(A: Array, ws: Array) -> bool:
+    n = A.shape[0]
+    pa = ws[6]
     for i in range(n):
         for j in range(n):
             if A[i, j] != pa[i, j]:
                 return False
-        for j in range(m):
-            if Bw[i, j] != pb[i, j]:
-                return False
     return True
-
-
-@njit(cache=True)
-def _remember(A: Array, Bw: Array, T: float, ws: Array, st: Array) -> None:
-    n, m = Bw.shape
-    if m > n:
-        st[1] = 0.0
-        return
-    for i in range(n):
-        for j in range(n):
-            ws[6, i, j] = A[i, j]
-        for j in range(m):
-            ws[7, i, j] = Bw[i, j]
-    st[0] = T
-    st[1] = 1.0
 
 
 @njit(cache=True)
 def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: float,
                   out: Array, W1: Array, W2: Array, ws: Array, iws: Array,
                   st: Array) -> None:
-    """``discrete_q`` with preallocated work (``q_work``): block-wise Van Loan, reuse of Q̄.
+    """``discrete_q`` with preallocated work (``q_work``): block-wise Van Loan, reuses.
 
-    ``out`` must hold the previous call's result when ``st`` says it is valid (the caller
-    passes the same ``out`` every step; another writer must reset ``st[1] = 0``).
+    ``out`` must hold the previous call's result (the caller passes the same ``out`` every
+    step; another writer must reset ``st[1] = st[3] = 0``). Kept between calls: Q_c (while
+    B_w and qw repeat), the block partition (while A's pattern stays inside it; entries of
+    ``out`` between blocks stay zero), Q̄ itself while (A, B_w, T) repeat (an LTI model at a
+    constant rate: A is stored only once T has repeated, so a jittered log pays no copy).
     """
     n = out.shape[0]
     if method == 1:
@@ -135,18 +161,19 @@ def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: floa
             for j in range(n):
                 out[i, j] *= T
         return
-    _qc(Bw, qw, W1)
+    Qc = _qc_cached(Bw, qw, ws, st, iws)
     if method == 0:
         for i in range(n):
             for j in range(n):
-                out[i, j] = T * W1[i, j]
+                out[i, j] = T * Qc[i, j]
         return
-    if _same_as_last(A, Bw, T, ws, st):
+    repeat = abs(T - st[0]) < 1e-9 * T
+    if repeat and st[1] == 1.0 and st[3] == 1.0 and _same_A(A, ws):
         return
-    _remember(A, Bw, T, ws, st)
     # blocks: connected components of the pattern of A and Q_c. The partition (labels
     # iws[0:n], members grouped by block iws[n:2n], block offsets iws[2n:3n+1], count
-    # iws[3n+1], valid flag iws[3n+2]) is kept while the pattern stays inside it.
+    # iws[3n+1], valid flag iws[3n+2]) is kept while A's pattern stays inside it (Q_c's
+    # pattern is inside by construction while Q_c is cached).
     lab = iws[0:n]
     order = iws[n:2 * n]
     off = iws[2 * n:3 * n + 1]
@@ -155,43 +182,120 @@ def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: floa
         for i in range(n):
             li = lab[i]
             for j in range(n):
-                if (A[i, j] != 0.0 or W1[i, j] != 0.0) and lab[j] != li:
+                if A[i, j] != 0.0 and lab[j] != li:
                     valid = False
                     break
             if not valid:
                 break
+    mb = 4 * n + 4  # per-block metadata: has noise, coefficient state, number of terms
     if not valid:
-        _partition(A, W1, iws)
-    for i in range(n):
-        for j in range(n):
-            out[i, j] = 0.0
+        _partition(A, Qc, iws)
+        st[3] = 0.0
+        for blk in range(iws[3 * n + 1]):
+            mem = order[off[blk]:off[blk + 1]]
+            qnz = 0
+            for a in range(mem.shape[0]):
+                for b in range(mem.shape[0]):
+                    if Qc[mem[a], mem[b]] != 0.0:
+                        qnz = 1
+            iws[mb + 3 * blk] = qnz
+            iws[mb + 3 * blk + 1] = 0
+            iws[mb + 3 * blk + 2] = 0
+    if st[3] != 1.0:
+        for i in range(n):
+            for j in range(n):
+                out[i, j] = 0.0
+    cbuf = ws[_NWS0:].reshape(-1)
+    Ab = ws[0]
     for blk in range(iws[3 * n + 1]):
+        meta = mb + 3 * blk
+        if iws[meta] == 0:  # no noise enters this block: Q̄ = 0 there
+            continue
         mem = order[off[blk]:off[blk + 1]]
-        k = off[blk + 1] - off[blk]
-        qnz = False
+        k = mem.shape[0]
+        base = off[blk] * (2 * n + 1) * n
         anz = False
+        same = iws[meta + 1] == 1
         for a in range(k):
             for b in range(k):
-                if W1[mem[a], mem[b]] != 0.0:
-                    qnz = True
-                if A[mem[a], mem[b]] != 0.0:
+                v = A[mem[a], mem[b]]
+                Ab[a, b] = v
+                if v != 0.0:
                     anz = True
-        if not qnz:
-            continue
+                if same and cbuf[base + a * k + b] != v:
+                    same = False
         if not anz:
             for a in range(k):
                 for b in range(k):
-                    out[mem[a], mem[b]] = T * W1[mem[a], mem[b]]
+                    out[mem[a], mem[b]] = T * Qc[mem[a], mem[b]]
             continue
-        Ab, Qb, Ob = ws[0], ws[1], ws[2]
+        if not same and iws[meta + 1] != -1:
+            same = _nilpotent_coefficients(Ab, Qc, mem, cbuf, base, iws, meta)
+        if same:  # Q̄ = Σ_t T^{t+1} C_t, a polynomial (Horner)
+            nt = iws[meta + 2]
+            for a in range(k):
+                for b in range(a, k):
+                    acc = 0.0
+                    for t in range(nt - 1, -1, -1):
+                        acc = (acc + cbuf[base + (t + 1) * k * k + a * k + b]) * T
+                    out[mem[a], mem[b]] = acc
+                    out[mem[b], mem[a]] = acc
+            continue
+        Qb, Ob = ws[1], ws[2]
         for a in range(k):
             for b in range(k):
-                Ab[a, b] = A[mem[a], mem[b]]
-                Qb[a, b] = W1[mem[a], mem[b]]
+                Qb[a, b] = Qc[mem[a], mem[b]]
         _van_loan_k(Ab, Qb, T, k, Ob, ws[3], ws[4], ws[5])
         for a in range(k):
             for b in range(k):
                 out[mem[a], mem[b]] = Ob[a, b]
+    st[3] = 1.0
+    st[1] = 0.0
+    if repeat:  # a constant rate: keep A so that the next equal step reuses Q̄
+        pa = ws[6]
+        for i in range(n):
+            for j in range(n):
+                pa[i, j] = A[i, j]
+        st[1] = 1.0
+    st[0] = T
+
+
+@njit(cache=True)
+def _nilpotent_coefficients(Ab: Array, Qc: Array, mem: Array, cbuf: Array, base: int,
+                            iws: Array, meta: int) -> bool:
+    """Try the finite Van Loan series of a block: ``C_0 = Q_c``, ``C_t = 𝓛(C_{t−1})/(t+1)``.
+
+    For nilpotent A (integrator chains) some ``C_t`` is exactly zero within 2k terms; the
+    coefficients and A are stored at ``cbuf[base:]`` (A first, then ``C_0 …``) and True is
+    returned, so that Q̄ = Σ T^{t+1} C_t is a polynomial in T while A repeats. Otherwise the
+    block is marked (``iws[meta+1] = −1``) and False is returned.
+    """
+    k = mem.shape[0]
+    kk = k * k
+    for a in range(k):
+        for b in range(k):
+            cbuf[base + a * k + b] = Ab[a, b]
+            cbuf[base + kk + a * k + b] = Qc[mem[a], mem[b]]
+    for t in range(1, 2 * k):
+        prev = base + t * kk
+        cur = base + (t + 1) * kk
+        nonzero = False
+        for a in range(k):
+            for b in range(a, k):
+                s = 0.0
+                for c in range(k):
+                    s += Ab[a, c] * cbuf[prev + c * k + b] + cbuf[prev + a * k + c] * Ab[b, c]
+                s /= t + 1
+                cbuf[cur + a * k + b] = s
+                cbuf[cur + b * k + a] = s
+                if s != 0.0:
+                    nonzero = True
+        if not nonzero:
+            iws[meta + 1] = 1
+            iws[meta + 2] = t
+            return True
+    iws[meta + 1] = -1
+    return False
 
 
 @njit(cache=True)
