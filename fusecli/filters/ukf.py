@@ -29,13 +29,10 @@ from numba import njit
 from fusecli.filters.linalg import (
     all_finite,
     chol,
-    chol_quad,
     chol_solve,
     copy1,
     copy2,
     diag_ok,
-    matmul_into,
-    symmetrize,
 )
 from fusecli.filters.manifold import boxminus, boxplus, cov_to_err, normalize_quat
 
@@ -63,6 +60,18 @@ def sigma_points(x: Array, P: Array, qs: int, gamma: float, chi: Array, L: Array
     ne = P.shape[0]
     if not chol(P, L):
         return False
+    if qs < 0:  # additive: χ written in the same pass (no per-row ⊕ calls)
+        for j in range(ne):
+            D[0, j] = 0.0
+            chi[0, j] = x[j]
+        for i in range(ne):
+            for j in range(ne):
+                v = gamma * L[j, i]
+                D[1 + i, j] = v
+                D[1 + ne + i, j] = -v
+                chi[1 + i, j] = x[j] + v
+                chi[1 + ne + i, j] = x[j] + (-v)
+        return True
     for j in range(ne):
         D[0, j] = 0.0
     for i in range(ne):
@@ -122,78 +131,150 @@ def transition(D0: Array, Dn: Array, wc: Array, P: Array, L: Array, Pn: Array, P
                 s += wc[k] * D0[k, i] * Dn[k, j]
             C[i, j] = s
     chol_solve(L, C, C)          # C ← P⁻¹ C = F̃ᵀ
-    Ft = np.ascontiguousarray(C.T)
-    matmul_into(Ft, Phi, tmp)
+    # tmp = F̃ Φ = Cᵀ Φ (zero entries of F̃ skipped, as ``matmul_into``; no transposed copy)
+    for i in range(ne):
+        for j in range(ne):
+            tmp[i, j] = 0.0
+        for t in range(ne):
+            a = C[t, i]
+            if a != 0.0:
+                for j in range(ne):
+                    tmp[i, j] += a * Phi[t, j]
     copy2(Phi, tmp)
 
 
 @njit(cache=True)
 def ukf_update(x: Array, P: Array, y: Array, Y: Array, D0: Array, wm: Array, wc: Array,
                R: Array, thr: float, qs: int, W: Array, xtmp: Array) -> tuple[int, float]:
-    """UKF measurement update in place; returns (status, NIS) as ``ekf.ekf_update``."""
+    """UKF measurement update in place; returns (status, NIS) as ``ekf.ekf_update``.
+
+    W: work array of ≥ 2n_e + 2m + 3 rows of ≥ max(n_e, m) columns, indexed directly (row
+    offsets below; no sub-array views, no calls in the additive case).
+    """
     ns, m = Y.shape
     ne = P.shape[0]
-    C = W[0:ne, 0:m]
-    Kt = W[ne:2 * ne, 0:m]
-    S = W[2 * ne:2 * ne + m, 0:m]
-    L = W[2 * ne + m:2 * ne + 2 * m, 0:m]
-    nu = W[2 * ne + 2 * m, 0:m]
-    tmp = W[2 * ne + 2 * m + 1, 0:m]
-    d = W[2 * ne + 2 * m + 2, 0:ne]
-    ybar = W[2 * ne + 2 * m + 2, 0:m]   # shares d's row: ybar is dead once ν is formed
+    oK = ne                 # Kᵀ: rows oK + i (n_e × m); C = Σ wᶜ D (Y − ȳ)ᵀ: rows i
+    oS = 2 * ne             # S: rows oS + a
+    oL = 2 * ne + m         # chol S: rows oL + a
+    rnu = 2 * ne + 2 * m    # ν
+    rt = rnu + 1            # forward-substitution work
+    rd = rnu + 2            # ȳ, then the state correction d = K ν
     for a in range(m):
-        ybar[a] = 0.0
+        W[rd, a] = 0.0
     for k in range(ns):
         for a in range(m):
-            ybar[a] += wm[k] * Y[k, a]
+            W[rd, a] += wm[k] * Y[k, a]
     for a in range(m):
         for b in range(m):
-            S[a, b] = R[a, b]
+            W[oS + a, b] = R[a, b]
         for i in range(ne):
-            C[i, a] = 0.0
+            W[i, a] = 0.0
     for k in range(ns):
         w = wc[k]
         for a in range(m):
-            da = Y[k, a] - ybar[a]
+            da = Y[k, a] - W[rd, a]
             for b in range(m):
-                S[a, b] += w * da * (Y[k, b] - ybar[b])
+                W[oS + a, b] += w * da * (Y[k, b] - W[rd, b])
             for i in range(ne):
-                C[i, a] += w * D0[k, i] * da
+                W[i, a] += w * D0[k, i] * da
     for a in range(m):
-        nu[a] = y[a] - ybar[a]
-    if not chol(S, L):
-        return -1, np.nan
-    nis = chol_quad(L, nu, tmp)
+        W[rnu, a] = y[a] - W[rd, a]
+    # Cholesky of S (as ``linalg.chol``) and NIS = |L⁻¹ ν|² (as ``linalg.chol_quad``)
+    for j in range(m):
+        sj = W[oS + j, j]
+        for k in range(j):
+            sj -= W[oL + j, k] * W[oL + j, k]
+        if not sj > 0.0:
+            return -1, np.nan
+        dj = math.sqrt(sj)
+        W[oL + j, j] = dj
+        for i in range(j + 1, m):
+            t = W[oS + i, j]
+            for k in range(j):
+                t -= W[oL + i, k] * W[oL + j, k]
+            W[oL + i, j] = t / dj
+        for i in range(j):
+            W[oL + i, j] = 0.0
+    nis = 0.0
+    for i in range(m):
+        v = W[rnu, i]
+        for j in range(i):
+            v -= W[oL + i, j] * W[rt, j]
+        W[rt, i] = v / W[oL + i, i]
+        nis += W[rt, i] * W[rt, i]
     if thr > 0.0 and nis > thr:
         return 1, nis
     # Kt[i] = S⁻¹ C[i] (forward and back substitution per row)
     for i in range(ne):
         for a in range(m):
-            v = C[i, a]
+            v = W[i, a]
             for b in range(a):
-                v -= L[a, b] * Kt[i, b]
-            Kt[i, a] = v / L[a, a]
+                v -= W[oL + a, b] * W[oK + i, b]
+            W[oK + i, a] = v / W[oL + a, a]
         for a in range(m - 1, -1, -1):
-            v = Kt[i, a]
+            v = W[oK + i, a]
             for b in range(a + 1, m):
-                v -= L[b, a] * Kt[i, b]
-            Kt[i, a] = v / L[a, a]
+                v -= W[oL + b, a] * W[oK + i, b]
+            W[oK + i, a] = v / W[oL + a, a]
     for i in range(ne):
         s = 0.0
         for a in range(m):
-            s += Kt[i, a] * nu[a]
-        d[i] = s
-    boxplus(x, d, qs, xtmp)
-    copy1(x, xtmp)
-    # P ← P − K S Kᵀ = P − C Kᵀ
+            s += W[oK + i, a] * W[rnu, a]
+        W[rd, i] = s
+    if qs < 0:
+        for i in range(ne):
+            x[i] = x[i] + W[rd, i]
+    else:
+        boxplus(x, W[rd, 0:ne], qs, xtmp)
+        copy1(x, xtmp)
+    # P ← P − K S Kᵀ = P − C Kᵀ, symmetrised (both triangles in one pass)
     for i in range(ne):
-        for j in range(ne):
-            s = 0.0
+        for j in range(i, ne):
+            sij = 0.0
+            sji = 0.0
             for a in range(m):
-                s += C[i, a] * Kt[j, a]
-            P[i, j] -= s
-    symmetrize(P)
+                sij += W[i, a] * W[oK + j, a]
+                sji += W[j, a] * W[oK + i, a]
+            if j == i:
+                P[i, i] -= sij
+            else:
+                v = 0.5 * ((P[i, j] - sij) + (P[j, i] - sji))
+                P[i, j] = v
+                P[j, i] = v
     return 0, nis
+
+
+@njit(cache=True)
+def _predict_additive(x: Array, P: Array, chin: Array, wm: Array, wc: Array, qn: int,
+                      smooth: bool, Phi: Array, Qf: Array, D0: Array, Dn: Array, L: Array,
+                      C: Array, tmp: Array) -> bool:
+    """``ukf_predict`` for an additive state (qs < 0) in one pass: x ← x̄, P ← P̄ + Q̄.
+
+    The same operations in the same order as ``mean_cov_ws`` + ``cov_to_err`` (a copy for
+    qs < 0) + the sum, without the intermediate x̄, P̄, Q_e arrays.
+    """
+    ns, ne = Dn.shape
+    for j in range(ne):
+        c0 = chin[0, j]
+        s = 0.0
+        for k in range(ns):
+            d = chin[k, j] - c0
+            Dn[k, j] = d
+            s += wm[k] * d
+        x[j] = c0 + s
+        for k in range(ns):
+            Dn[k, j] -= s
+    if smooth:
+        transition(D0, Dn, wc, P, L, P, Phi, C, tmp)
+    for i in range(ne):
+        for j in range(i, ne):
+            s = 0.0
+            for k in range(ns):
+                s += wc[k] * Dn[k, i] * Dn[k, j]
+            P[i, j] = s + Qf[i, j]
+            P[j, i] = s + Qf[j, i]
+    normalize_quat(x, qn)
+    return all_finite(x) and diag_ok(P)
 
 
 @njit(cache=True)
@@ -202,6 +283,8 @@ def ukf_predict(x: Array, P: Array, chin: Array, wm: Array, wc: Array, qs: int, 
                 xm: Array, Pn: Array, Qe: Array, Fne: Array, Ene: Array, C: Array,
                 tmp: Array) -> bool:
     """Finish the UKF time update from the propagated sigma points ``chin``; False if bad."""
+    if qs < 0:
+        return _predict_additive(x, P, chin, wm, wc, qn, smooth, Phi, Qf, D0, Dn, L, C, tmp)
     mean_cov_ws(chin, wm, wc, qs, xm, Pn, Dn, tmp[0])
     cov_to_err(Qf, xm, qs, Fne, Ene, Qe)
     if smooth:
