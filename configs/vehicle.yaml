@@ -19,7 +19,9 @@ sensors:
   gnss:
     model: gnss_position
     std: 3.0          # consumer GPS
-    gate: false        # the heading is unknown until the car moves: a gate would lock GNSS out
+    gate: false        # consumer GPS ungated: on the Audi drive a 0.9999 gate (with the 5 s
+                       # gate_timeout) rejected fixes the radius estimate needed (outage error
+                       # 25.8 m vs 11.7 m, benchmarks/bench_vehicle_audi.py)
     params: {dim: 2}
 filter:
   # the initial heading is the direction of the first GNSS displacement of ≥ 20 m (σ 0.3 rad);

@@ -8,7 +8,7 @@ Sections (all optional except ``model``; defaults make short configs work)::
                   soft_iron}, wheels: {nominal_radius, radius: {rl, rr}})
     model:        name: <registry name or 'attitude'>, params: {...}
     sensors:      <stream>: {role: input|measurement, model: <sensor model>, std: …, gate: …,
-                             params: {...}}
+                             gate_timeout: s|false, params: {...}}
     filter:       type: ekf|ukf|pf, smoother: none|rts, init: {...}, max_dt, ukf: {...}, pf: {...}
     output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
                   recording's time series), tum: true, csv: true, covariance: diag|full
@@ -54,7 +54,8 @@ DEFAULTS: dict[str, Any] = {
 }
 _CAL_KEYS = {"file", "auto", "gyr", "acc", "mag", "wheels"}
 _MODEL_KEYS = {"name", "params"}
-_SENSOR_KEYS = {"role", "model", "stream", "std", "noise", "gate", "params", "components"}
+_SENSOR_KEYS = {"role", "model", "stream", "std", "noise", "gate", "gate_timeout", "params",
+                "components"}
 _FILTER_KEYS = {"type", "smoother", "max_dt", "init", "attitude", "ukf", "pf", "gate"}
 _UKF_KEYS = {"alpha", "beta", "kappa", "points"}
 _PF_KEYS = {"particles", "resampling", "ess_threshold", "seed"}
@@ -71,6 +72,7 @@ class SensorConfig:
     std: Any = None
     noise: Any = None
     gate: float | None = None
+    gate_timeout: float | None = None  # None: the estimator's default; inf: never
     params: dict[str, Any] = field(default_factory=dict)
     where: str = ""
 
@@ -162,6 +164,20 @@ def _gate(node: YDict, key: str, value: Any) -> float | None:
         raise ConfigError(f"'{key}' is the gate's probability (e.g. 0.999), in (0, 1); "
                           f"got {value!r} (false turns gating off)", where=where(node, key))
     return p
+
+
+def _timeout(node: YDict, key: str, value: Any) -> float | None:
+    """A gate timeout [s] > 0; false → inf (never re-accept); absent → None (the default)."""
+    if value is None:
+        return None
+    if value is False:
+        return float("inf")
+    t = _number(node, key, value)
+    if not t > 0.0:
+        raise ConfigError(f"'{key}' is a time in seconds (> 0) after which a rejected sensor "
+                          f"is accepted again; got {value!r} (false: never)",
+                          where=where(node, key))
+    return t
 
 
 def _mapping(parent: YDict, key: str) -> YDict:
@@ -269,6 +285,7 @@ def _validate(tree: YDict, source: str) -> Config:
             std=s.get("std"),
             noise=s.get("noise"),
             gate=_gate(s, "gate", s.get("gate")),
+            gate_timeout=_timeout(s, "gate_timeout", s.get("gate_timeout")),
             params=dict(_mapping(s, "params")),
             where=where(sensors_node, name),
         )

@@ -67,12 +67,16 @@ def attitude_params(cfg: Config, log: SensorLog) -> AttitudeParams:
         values["acc_noise"] = float(acc.std)
     if acc.gate is not None:
         values["acc_gate_alpha"] = 1.0 - acc.gate if acc.gate > 0 else 0.0
+    if acc.gate_timeout is not None:
+        values["acc_max_reject_s"] = acc.gate_timeout
     values["use_mag"] = mag is not None and mag.stream in log
     if mag is not None:
         if mag.std is not None:
             values["mag_noise"] = float(mag.std)
         if mag.gate is not None:
             values["mag_gate_alpha"] = 1.0 - mag.gate if mag.gate > 0 else 0.0
+        if mag.gate_timeout is not None:
+            values["mag_max_reject_s"] = mag.gate_timeout
     gyr = cfg.sensors["gyr"]
     if gyr.noise is not None:
         values["gyro_noise"] = float(gyr.noise)

@@ -5,6 +5,8 @@ Config::
     model:   {name: ct_polar, params: {noise: [1.0, 0.01]}}
     sensors:
       gnss:  {model: gnss_position, std: 2.0, gate: 0.999}       # measurement (default role)
+             # gate_timeout: 5  (default) after 5 s of continuous rejection the updates are
+             #   applied ungated until one passes the test again (false: never)
       wheels:
         role: input                      # drives the motion model's inputs
         model: wheel_odometry            # derived input: (vx, yaw_rate) from the rear wheels
@@ -42,6 +44,8 @@ DEFAULT_SENSOR = {"acc": "accelerometer", "gyr": "gyroscope", "mag": "magnetomet
                   "gnss": "gnss_position"}
 #: derived-input models: name → function building the input stream
 DERIVED_INPUTS = ("wheel_odometry",)
+#: a gated sensor rejected continuously this long is applied ungated again [s]
+GATE_TIMEOUT_S = 5.0
 POSITION_NAMES = (("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y"))
 
 
@@ -227,8 +231,10 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         if comps is None and len(stream.components) != len(sensor.meas_names):
             comps = list(stream.components[: len(sensor.meas_names)])
         gate = None if not sc.gate else 1.0 - sc.gate
+        timeout = GATE_TIMEOUT_S if sc.gate_timeout is None else sc.gate_timeout
         bindings.append(SensorBinding(sc.stream, role="measurement", sensor=sensor,
-                                      columns=None if comps is None else tuple(comps), gate=gate))
+                                      columns=None if comps is None else tuple(comps), gate=gate,
+                                      gate_timeout=timeout if gate is not None else None))
         names.append(name)
     ukf = cfg.filter.ukf
     pf = cfg.filter.pf

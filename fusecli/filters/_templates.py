@@ -44,8 +44,8 @@ KF = '''
 
 @njit(cache=True)
 def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
-        sidx, sp, R, mlen, role, in_map, thr, out_x, out_P, ev_nis, ev_flag, truth, out_nees,
-        sm_xf, sm_Pf, sm_xp, sm_Pp, sm_Phi):
+        sidx, sp, R, mlen, role, in_map, thr, gto, rej, out_x, out_P, ev_nis, ev_flag, truth,
+        out_nees, sm_xf, sm_Pf, sm_xp, sm_Pp, sm_Phi):
     qmeth, route, qs, qn, vsens = ints[0], ints[1], ints[2], ints[3], ints[4]
     full_cov, smooth, mid = ints[5], ints[6] != 0, ints[10]
     max_dt, sub_dt = flts[0], flts[1]
@@ -125,7 +125,21 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                 ts = thr[s]
             m = mlen[s]
             kid, li, lp = ints[11 + 3 * s], ints[12 + 3 * s], ints[13 + 3 * s]
+            nis_gate = np.nan
+            for attempt in range(2):
 {update}
+                if (attempt == 0 and st == 1 and gto[s] > 0 and rej[s] >= 0
+                        and t - rej[s] >= gto[s]):
+                    # rejected for gate_timeout: inflate P by covariance matching (E NIS = m)
+                    # and apply this one ungated; NIS reported is the one the gate saw
+                    _la.scale(P, max(1.0, nis / m))
+                    nis_gate = nis
+                    ts = 0.0
+                    flag |= _lp.FORCED
+                else:
+                    break
+            if nis_gate == nis_gate:
+                nis = nis_gate
             if st < 0:
                 return e, _lp.ERR_UPDATE
             _mf.normalize_quat(x, qn)
@@ -133,8 +147,12 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                 ev_nis[e] = nis
                 if st == 0:
                     flag |= _lp.UPDATED
+                    if thr[s] <= 0.0 or nis <= thr[s]:  # passed the test: no rejection run
+                        rej[s] = -1
                 else:
                     flag |= _lp.REJECTED
+                    if rej[s] < 0:
+                        rej[s] = t
             if not (_la.all_finite(x) and _la.diag_ok(P)):
                 return e, _lp.ERR_NONFINITE
         ev_flag[e] = flag
@@ -187,8 +205,8 @@ PF = '''
 
 @njit(cache=True)
 def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts,
-        sidx, sp, R, mlen, role, in_map, thr, out_x, out_P, ev_nis, ev_flag, truth, out_nees,
-        rng, ev_ess):
+        sidx, sp, R, mlen, role, in_map, thr, gto, rej, out_x, out_P, ev_nis, ev_flag, truth,
+        out_nees, rng, ev_ess):
     qmeth, route, full_cov, resampling, mid = ints[0], ints[1], ints[5], ints[7], ints[10]
     max_dt, sub_dt, ess_thr = flts[0], flts[1], flts[2]
     npart, n = X.shape
@@ -220,6 +238,8 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     _pf.moments_w(X, wl, xm, Pm)
     Zf = np.empty(npart * n)
     pw = np.zeros((2 * max(ints[9], 1) + 3, max(ints[9], 1)))
+    kw = np.zeros((n + 2 * max(ints[9], 1) + 2, max(n, ints[9], 1)))
+    Ze = np.empty(npart * max(ints[9], 1))
     for e in range(e0, e1):
 
         t = ev_t[e]
@@ -253,10 +273,24 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 nis = _pf.loglik_nis(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], R[s, :m, :m], wl,
                                      lik, tmp, pw)
                 ev_nis[e] = nis
-                if thr[s] > 0.0 and nis > thr[s]:
+                if (thr[s] > 0.0 and nis > thr[s] and gto[s] > 0 and rej[s] >= 0
+                        and t - rej[s] >= gto[s]):
+                    # rejected for gate_timeout: the weights would be degenerate, so the
+                    # measurement enters by an ensemble Kalman step on the cloud, its spread
+                    # inflated by covariance matching (E NIS = m); no reweighting
+                    flag |= _lp.FORCED | _lp.UPDATED
+                    _pf.randn_zig(rng, Ze)
+                    _pf.ensemble_update(X, wl, Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m],
+                                        R[s, :m, :m], max(1.0, nis / m), Ze, kw)
+                    _pf.moments_w(X, wl, xm, Pm)
+                elif thr[s] > 0.0 and nis > thr[s]:
                     flag |= _lp.REJECTED
+                    if rej[s] < 0:
+                        rej[s] = t
                 else:
                     flag |= _lp.UPDATED
+                    if thr[s] <= 0.0 or nis <= thr[s]:
+                        rej[s] = -1
                     ess = _pf.reweight_w(logw, lik, wl)
                     ev_ess[e] = ess
                     if ess < ess_thr * npart:

@@ -180,6 +180,7 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
             step=step, noise=T.NOISE, fprop=fprop)
         upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
+        upd = "\n".join("    " + line if line else line for line in upd.split("\n"))
         text += (T.KF.replace("{predict}", pred).replace("{update}", upd)
                  .replace("{is_ekf}", "True" if kind == "ekf" else "False"))
     return text

@@ -145,6 +145,22 @@ def chol_solve(L: Array, B: Array, X: Array) -> None:
 
 
 @njit(cache=True)
+def chol_solve1(L: Array, b: Array) -> None:
+    """Solve ``L Lᵀ z = b`` for a vector in place (b ← z)."""
+    m = b.shape[0]
+    for i in range(m):
+        s = b[i]
+        for j in range(i):
+            s -= L[i, j] * b[j]
+        b[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, m):
+            s -= L[j, i] * b[j]
+        b[i] = s / L[i, i]
+
+
+@njit(cache=True)
 def chol_quad(L: Array, v: Array, tmp: Array) -> float:
     """``vᵀ A⁻¹ v`` with ``A = L Lᵀ`` (tmp: work vector of len(v))."""
     m = v.shape[0]
@@ -175,6 +191,14 @@ def diag_ok(P: Array) -> bool:
         if not (math.isfinite(v) and v >= 0.0):
             return False
     return True
+
+
+@njit(cache=True)
+def scale(P: Array, c: float) -> None:
+    """``P ← c P`` in place."""
+    for i in range(P.shape[0]):
+        for j in range(P.shape[1]):
+            P[i, j] *= c
 
 
 @njit(cache=True)

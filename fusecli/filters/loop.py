@@ -24,6 +24,7 @@ GAP = 4
 INPUT = 8
 OUTPUT_ONLY = 16
 RESAMPLED = 32
+FORCED = 64  # applied without the gate after a rejection run of gate_timeout
 
 ERR_PREDICT = 1
 ERR_UPDATE = 2

@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit
 
-from fusecli.filters.linalg import chol, chol_quad
+from fusecli.filters.linalg import chol, chol_quad, chol_solve1
 
 Array = np.ndarray
 
@@ -285,6 +285,76 @@ def _moments3(X: Array, w: Array, xm: Array, Pm: Array) -> None:
     xm[0] = m0 + r0
     xm[1] = m1 + r1
     xm[2] = m2 + r2
+
+
+@njit(cache=True)
+def ensemble_update(X: Array, w: Array, Yh: Array, y: Array, Lr: Array, R: Array, lam: float,
+                    Z: Array, W: Array) -> None:
+    """Assimilate y by a stochastic ensemble Kalman step on the particles (weights kept).
+
+    For a measurement so far in the tail that importance weights would be degenerate (gate
+    timeout): the cloud and its predicted measurements are spread about their weighted means
+    by √λ (covariance inflation, λ from covariance matching), then every particle moves by
+    ``K (y + L_R z_i − ŷ_i)`` with ``K = P_xy (P_yy + R)⁻¹`` from the weighted cloud and
+    standard normals z (perturbed observations: the moved cloud has the posterior spread).
+    Z: ≥ npart·m normals; W: work, ≥ n + 2m + 2 rows of ≥ max(n, m) columns.
+    """
+    npart, n = X.shape
+    m = Yh.shape[1]
+    Pxy = W[0:n, 0:m]
+    S = W[n:n + m, 0:m]
+    L = W[n + m:n + 2 * m, 0:m]
+    xb = W[n + 2 * m, 0:n]
+    r = W[n + 2 * m + 1, 0:m]
+    sw = 0.0
+    for j in range(n):
+        xb[j] = 0.0
+    for a in range(m):
+        r[a] = 0.0
+    for i in range(npart):
+        sw += w[i]
+        for j in range(n):
+            xb[j] += w[i] * X[i, j]
+        for a in range(m):
+            r[a] += w[i] * Yh[i, a]
+    c = math.sqrt(lam)
+    for i in range(npart):
+        for j in range(n):
+            X[i, j] = xb[j] / sw + c * (X[i, j] - xb[j] / sw)
+        for a in range(m):
+            Yh[i, a] = r[a] / sw + c * (Yh[i, a] - r[a] / sw)
+    for j in range(n):
+        xb[j] /= sw
+    for a in range(m):
+        r[a] /= sw
+    for j in range(n):
+        for a in range(m):
+            Pxy[j, a] = 0.0
+    for a in range(m):
+        for b in range(m):
+            S[a, b] = R[a, b]
+    for i in range(npart):
+        wi = w[i] / sw
+        for a in range(m):
+            da = Yh[i, a] - r[a]
+            for j in range(n):
+                Pxy[j, a] += wi * (X[i, j] - xb[j]) * da
+            for b in range(m):
+                S[a, b] += wi * da * (Yh[i, b] - r[b])
+    if not chol(S, L):
+        return
+    for i in range(npart):
+        for a in range(m):
+            e = 0.0
+            for b in range(a + 1):
+                e += Lr[a, b] * Z[i * m + b]
+            r[a] = y[a] + e - Yh[i, a]
+        chol_solve1(L, r)
+        for j in range(n):
+            d = 0.0
+            for a in range(m):
+                d += Pxy[j, a] * r[a]
+            X[i, j] += d
 
 
 @njit(cache=True)

@@ -43,6 +43,7 @@ class FilterState:
     particles: Array | None = None
     logw: Array | None = None  # particle log-weights, up to an additive constant
     rng: Array | None = None
+    rejecting: Array | None = None  # per binding: start [ns] of its rejection run, −1: none
 
 
 @dataclasses.dataclass(frozen=True)
@@ -189,6 +190,7 @@ def run_filter(
     in_map = -np.ones((len(sensors), kmax), dtype=np.int64)
     role = np.zeros(len(sensors), dtype=np.int64)
     thr = np.zeros(len(sensors))
+    gto = np.zeros(len(sensors), dtype=np.int64)
     u0 = np.zeros(nu)
     for k, b in enumerate(bindings):
         stream = log[b.stream]
@@ -212,6 +214,8 @@ def run_filter(
                 from scipy.stats import chi2  # only when gating: scipy.stats costs ~0.3 s
 
                 thr[k] = float(chi2.ppf(1.0 - b.gate, int(mlen[k])))
+                if b.gate_timeout is not None and np.isfinite(b.gate_timeout):
+                    gto[k] = max(1, round(b.gate_timeout * 1e9))
         y = np.zeros((len(stream), kmax))
         y[:, : vals.shape[1]] = vals
         t_list.append(stream.t_ns)
@@ -298,6 +302,9 @@ def run_filter(
             sl = motion.quaternion_slice
             x[sl] /= np.linalg.norm(x[sl])
     t_last = np.array([t_start], dtype=np.int64)
+    rej = np.full(len(sensors), -1, dtype=np.int64)
+    if state is not None and state.rejecting is not None and len(state.rejecting) == len(rej):
+        rej[:] = state.rejecting
     smooth = spec.smoother == "rts"
     full = spec.covariance == "full"
     ints = np.array([qmeth, route, qs, qn,
@@ -319,14 +326,14 @@ def run_filter(
         X, logw, rng = _pf_state(state, x, P, spec)
         ess = np.full(n_ev, np.nan)
         err_e, code = mod.run(ev_t, ev_s, ev_y, ev_out, 0, n_ev, X, logw, u, t_last, mp, qw,
-                              ints, flts, sidx, sp, R, mlen, role, in_map, thr, out_x, out_P,
-                              ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
+                              ints, flts, sidx, sp, R, mlen, role, in_map, thr, gto, rej,
+                              out_x, out_P, ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
         wn = np.exp(logw)
         wn /= wn.sum()  # the loop keeps log-weights up to a constant (maximum 0)
         xm = X.T @ wn
         d = X - xm
         final = FilterState(int(t_last[0]), xm, (d.T * wn) @ d, u.copy(), X.copy(),
-                            logw.copy(), rng.copy())
+                            logw.copy(), rng.copy(), rej.copy())
     else:
         N_sm = n_ev if smooth else 0
         sm_xf = np.zeros((N_sm, n))
@@ -335,9 +342,10 @@ def run_filter(
         sm_Pp = np.zeros((N_sm, ne, ne))
         sm_Phi = np.zeros((N_sm, ne, ne))
         err_e, code = mod.run(ev_t, ev_s, ev_y, ev_out, 0, n_ev, x, P, u, t_last, mp, qw, ints,
-                              flts, sidx, sp, R, mlen, role, in_map, thr, out_x, out_P, ev_nis,
-                              ev_flag, truth_rows, out_nees, sm_xf, sm_Pf, sm_xp, sm_Pp, sm_Phi)
-        final = FilterState(int(t_last[0]), x.copy(), P.copy(), u.copy())
+                              flts, sidx, sp, R, mlen, role, in_map, thr, gto, rej, out_x,
+                              out_P, ev_nis, ev_flag, truth_rows, out_nees, sm_xf, sm_Pf, sm_xp,
+                              sm_Pp, sm_Phi)
+        final = FilterState(int(t_last[0]), x.copy(), P.copy(), u.copy(), rejecting=rej.copy())
     names = tuple(b.stream for b in bindings) + (("quaternion_norm",) if virtual else ())
     if err_e >= 0:
         s = int(ev_s[err_e])
@@ -360,6 +368,7 @@ def run_filter(
             "samples": int(fl.size),
             "updates": int(((fl & loop.UPDATED) > 0).sum()),
             "rejected": int(((fl & loop.REJECTED) > 0).sum()),
+            "forced": int(((fl & loop.FORCED) > 0).sum()),
         }
     gap_mask = (ev_flag & loop.GAP) > 0
     counts["all"] = {"events": n_ev, "gaps": int(gap_mask.sum()),

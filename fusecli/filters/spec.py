@@ -18,11 +18,14 @@
   predicts to each grid time);
 * ``covariance`` — ``diag`` or ``full`` per output row.
 
-``SensorBinding(stream, role, sensor, columns, inputs, gate)``: a log stream used either as
-``input`` (its ``columns`` set the motion model's ``inputs``, zero-order hold) or as
-``measurement`` of ``sensor`` (a SensorModel; ``columns`` pick and order the stream
+``SensorBinding(stream, role, sensor, columns, inputs, gate, gate_timeout)``: a log stream
+used either as ``input`` (its ``columns`` set the motion model's ``inputs``, zero-order hold)
+or as ``measurement`` of ``sensor`` (a SensorModel; ``columns`` pick and order the stream
 components that form y); ``gate`` is the false-alarm probability of the NIS test
-(None: no gating).
+(None: no gating); ``gate_timeout`` [s]: after rejecting this stream continuously for this
+long, its measurements are applied without the gate (flagged ``FORCED``) until one passes the
+test again, so a filter that has drifted away from a sensor is pulled back instead of locking
+it out for good (None: never).
 """
 
 from __future__ import annotations
@@ -116,6 +119,7 @@ class SensorBinding:
     columns: tuple[str, ...] | None = None
     inputs: tuple[str, ...] | None = None
     gate: float | None = None
+    gate_timeout: float | None = None
 
     def __post_init__(self) -> None:
         _choice(self.role, ROLES, f"sensors.{self.stream}.role")
@@ -125,3 +129,6 @@ class SensorBinding:
         if self.gate is not None and not 0.0 < self.gate < 1.0:
             raise ConfigError("'gate' is a false-alarm probability in (0, 1)",
                               where=f"sensors.{self.stream}.gate")
+        if self.gate_timeout is not None and not self.gate_timeout > 0.0:
+            raise ConfigError("'gate_timeout' is a time in seconds, > 0",
+                              where=f"sensors.{self.stream}.gate_timeout")

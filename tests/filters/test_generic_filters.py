@@ -444,6 +444,58 @@ def test_gate_rejects_outliers_and_flags_them() -> None:
     assert np.all(nis[rej] > thr) and np.all(nis[~rej] <= thr)
 
 
+def _jumped_log(kind_seed: int = 3, n: int = 200, jump_at: int = 80, jump: float = 80.0):
+    """Kinematic (CV) positions at 20 Hz whose measurements jump by ``jump`` m at sample
+    ``jump_at`` (a moved reference, a filter that drifted away): every later fix is far off."""
+    motion, log, bindings, X, t = _simulate("kinematic", n=n, seed=kind_seed, model_noise=0.3)
+    y = log["gnss"].values.copy()
+    y[jump_at:] += jump
+    return motion, testing.make_log({"gnss": (log["gnss"].t_ns, y)}), bindings[0].sensor, X, t
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf", "pf"])
+def test_gate_timeout_ends_a_lockout_and_gating_resumes(kind: str) -> None:
+    """After a jump the gate rejects every fix (lockout); with gate_timeout the filter
+    applies them ungated after that long (flagged FORCED), follows the sensor again, and
+    the gate works again afterwards (a later outlier is rejected)."""
+    motion, log, sensor, X, _t = _jumped_log()
+    y = log["gnss"].values.copy()
+    y[170] += 60.0  # an outlier long after the recovery
+    log = testing.make_log({"gnss": (log["gnss"].t_ns, y)})
+    spec = FilterSpec(type=kind, pf=PFParams(n_particles=2000, seed=3))
+    P0 = np.eye(4) * (0.5 if kind == "pf" else 1.0)
+    locked = run_filter(log, motion, [SensorBinding("gnss", sensor=sensor, gate=1e-4)], spec,
+                        X[0], P0)
+    rej = locked.rejected("gnss")
+    assert rej[80:].all() and locked.counts["gnss"]["forced"] == 0  # locked out for good
+    b = [SensorBinding("gnss", sensor=sensor, gate=1e-4, gate_timeout=1.0)]
+    res = run_filter(log, motion, b, spec, X[0], P0)
+    forced = (res.flags[res.event_stream == 0] & 64) > 0
+    t_s = log["gnss"].t_ns * 1e-9
+    first = int(np.argmax(forced))
+    assert forced.any() and 0.95 <= t_s[first] - t_s[80] <= 1.2  # after the timeout
+    assert res.counts["gnss"]["forced"] == int(forced.sum())
+    err = np.abs(res.x[150:168, :2] - (X[150:168, :2] + 80.0)).max()
+    assert err < 3.0  # follows the (jumped) measurements again
+    rej2 = res.rejected("gnss")
+    assert rej2[170] and not forced[170]  # the gate is back in force
+
+
+def test_rejection_run_survives_save_and_restore() -> None:
+    """A rejection run that spans the split of a resumed run times out at the same sample."""
+    motion, log, sensor, X, _t = _jumped_log()
+    b = [SensorBinding("gnss", sensor=sensor, gate=1e-4, gate_timeout=1.0)]
+    full = run_filter(log, motion, b, FilterSpec(), X[0], np.eye(4))
+    cut = 90  # inside the rejection run that starts at 80
+    first = testing.make_log({"gnss": (log["gnss"].t_ns[:cut], log["gnss"].values[:cut])})
+    second = testing.make_log({"gnss": (log["gnss"].t_ns[cut:], log["gnss"].values[cut:])})
+    a = run_filter(first, motion, b, FilterSpec(), X[0], np.eye(4))
+    assert a.final_state.rejecting is not None and a.final_state.rejecting[0] > 0
+    c = run_filter(second, motion, b, FilterSpec(), state=a.final_state)
+    assert np.array_equal(np.vstack([a.x, c.x]), full.x)
+    assert np.array_equal(np.concatenate([a.flags, c.flags]), full.flags)
+
+
 def test_non_finite_state_is_a_numerical_error_naming_time_and_update() -> None:
     """An infinite measurement makes the state non-finite → NumericalError, not NaNs."""
     motion, log, bindings, X, _t = _simulate("kinematic", n=50, seed=3, model_noise=0.3)
