@@ -46,6 +46,7 @@ def test_set_overrides_and_print_config():
     (["filtre.type=ekf"], r"unknown key 'filtre'.*did you mean 'filter'"),
     (["sensors.acc.rol=input"], r"unknown key 'rol' in sensors.acc.*did you mean 'role'"),
     (["sensors.acc.gate=2"], r"gate's probability"),
+    (["sensors.acc.gate_timeout=0"], r"'gate_timeout' is a time in seconds"),
     (["output.rate=-1"], r"'rate' must be positive"),
     (["filter.smoother=rst"], r"did you mean 'rts'"),
     (["justakey"], r"--set needs key=value"),
@@ -68,3 +69,23 @@ def test_error_names_file_and_line():
 def test_missing_model_section():
     with pytest.raises(ConfigError, match="no 'model' section"):
         load_config("c.yaml", text="filter: {type: ekf}\n")
+
+
+def test_gate_timeout_values_and_attitude_mapping():
+    """gate_timeout: absent → default (None), number → seconds, false → never (inf); the
+    attitude engine takes it as its max rejection time."""
+    import math
+
+    from fusecli.engines.attitude import attitude_params
+    from fusecli.filters.testing import make_log
+
+    assert load_config("c.yaml", text=BASE).sensors["acc"].gate_timeout is None
+    c = load_config("c.yaml", ["sensors.acc.gate_timeout=3.5"], text=BASE)
+    assert c.sensors["acc"].gate_timeout == 3.5
+    import numpy as np
+
+    log = make_log({"gyr": (np.arange(3), np.zeros((3, 3))), "acc": (np.arange(3),
+                                                                    np.zeros((3, 3)))})
+    assert attitude_params(c, log).acc_max_reject_s == 3.5
+    off = load_config("c.yaml", ["sensors.acc.gate_timeout=false"], text=BASE)
+    assert math.isinf(off.sensors["acc"].gate_timeout)
