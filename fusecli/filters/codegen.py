@@ -97,8 +97,9 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     (h, H) of sensor slot k (the runner maps each binding to its slot). A kernel's in-place
     variant (``<f>_into``, ``<jac>_F_into``, ``<A>_into``, ``<Bw>_into``, ``<h>_into``,
     ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
-    kernel's result is copied into the preallocated array. The PF propagates all particles
-    with one ``<f>_rows_into(X, u, w, T, p, out)`` call when the model has one.
+    kernel's result is copied into the preallocated array. The PF (all particles) and the UKF
+    (all sigma points) propagate with one ``<f>_rows_into(X, u, w, T, p, out)`` call when the
+    model has one (no per-row calls: a row view passed to a call costs ~50 ns).
     """
     T = _templates
     imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
@@ -112,7 +113,7 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         ji = _calls(k, "_jac", jac, "_F_into", imports)
         ai = _calls(k, "_A", A, "_into", imports)
         bi = _calls(k, "_Bw", Bw, "_into", imports)
-        ri = _calls(k, "_fr", f, "_rows_into", imports) if kind == "pf" else ""
+        ri = _calls(k, "_fr", f, "_rows_into", imports) if kind in ("pf", "ukf") else ""
         mcalls.append((fi, ji, ai, bi, ri))
     scalls = []
     for k, (h, H) in enumerate(sensors):
@@ -132,6 +133,8 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         return f"_la.copy1({xout}, _f{k}({xin}, u, w0, h, mp))"
 
     def fprop_body(k: int) -> str:
+        if mcalls[k][4] and kind == "ukf":  # all sigma points in one call
+            return f"_fri{k}(chi, u, w0, h, mp, chin)"
         if mcalls[k][4]:  # all particles in one call (<f>_rows_into), then the noise
             return (f"_pf.randn_zig(rng, Zf)\n{ind}    _fri{k}(X, u, w0, h, mp, Xb)\n"
                     f"{ind}    _pf.add_noise_rows(Xb, W2, Zf, X)")

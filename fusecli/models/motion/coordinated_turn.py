@@ -256,6 +256,27 @@ def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array
 
 
 @njit(cache=True)
+def ct_polar_f_rows_into(X: Array, u: Array, w: Array, T: float, p: Array,
+                         out: Array) -> None:
+    """``out[i] = ct_polar_f(X[i], u, w, T, p)`` for every row (sigma points, particles)."""
+    if w[0] != 0.0 or w[1] != 0.0:
+        for i in range(X.shape[0]):
+            ct_polar_f_into(X[i], u, w, T, p, out[i])
+        return
+    for i in range(X.shape[0]):
+        v, h, om = X[i, 2], X[i, 3], X[i, 4]
+        a, b = _phi0_imag(om * T)
+        c = math.cos(h)
+        s = math.sin(h)
+        vt = v * T
+        out[i, 0] = X[i, 0] + vt * (c * a - s * b)
+        out[i, 1] = X[i, 1] + vt * (s * a + c * b)
+        out[i, 2] = v
+        out[i, 3] = h + om * T
+        out[i, 4] = om
+
+
+@njit(cache=True)
 def ct_polar_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
     """``F = ct_polar_jac(x, u, T, p)[0]`` written into F (5×5)."""
     v, h, om = x[2], x[3], x[4]
