@@ -38,7 +38,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import chdtri  # χ² isf; scipy.stats would cost ~0.7 s of import
 
 from fusecli.errors import InputError
 
@@ -333,7 +333,7 @@ def detect_standstill(
     stat = np.where(valid, stat, np.inf)
     dof = np.maximum(dof, 1)
     udof, inv = np.unique(dof, return_inverse=True)
-    thr = chi2.isf(false_alarm, udof)[inv]
+    thr = chdtri(udof, false_alarm)[inv]
     flags = valid & (stat <= thr)
     r = runs(flags)
     iv = np.stack([tq[r[:, 0]], tq[r[:, 1]]], axis=1) if len(r) else np.zeros((0, 2), np.int64)

@@ -267,9 +267,9 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
             continue
         t, nis = res.nis_of(b.stream)
         m = len(b.sensor.meas_names) if b.sensor is not None else 1
-        from scipy.stats import chi2
+        from scipy.special import chdtri
 
-        gate = float(chi2.ppf(1 - b.gate, m)) if b.gate else float("nan")
+        gate = float(chdtri(m, b.gate)) if b.gate else float("nan")
         sensors[name] = SensorStats(name, t, nis, res.rejected(b.stream), gate, m)
     position = None
     for pos in POSITION_NAMES:

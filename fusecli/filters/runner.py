@@ -211,9 +211,9 @@ def run_filter(
         else:
             vals = _stream_columns(stream, b.columns, int(mlen[k]), where)
             if b.gate is not None:
-                from scipy.stats import chi2  # only when gating: scipy.stats costs ~0.3 s
+                from scipy.special import chdtri  # χ² isf (scipy.stats: ~0.7 s of import)
 
-                thr[k] = float(chi2.ppf(1.0 - b.gate, int(mlen[k])))
+                thr[k] = float(chdtri(int(mlen[k]), b.gate))
                 if b.gate_timeout is not None and np.isfinite(b.gate_timeout):
                     gto[k] = max(1, round(b.gate_timeout * 1e9))
         y = np.zeros((len(stream), kmax))
