@@ -247,7 +247,12 @@ def run_filter(
     ev_y = np.ascontiguousarray(ev_y[order])
     n_ev = ev_t.size
     if spec.output_rate is None:
-        ev_out = np.arange(n_ev, dtype=np.int64)
+        # a row per distinct stamp, after every event at that stamp (acc and gyro samples at
+        # the same time give one row, not two with equal times)
+        last = np.ones(n_ev, dtype=bool)
+        last[:-1] = ev_t[1:] != ev_t[:-1]
+        ev_out = np.full(n_ev, -1, dtype=np.int64)
+        ev_out[last] = np.arange(int(last.sum()))
     else:
         ev_out = np.full(n_ev, -1, dtype=np.int64)
         grid = ev_s < 0

@@ -14,8 +14,8 @@
   projection or the virtual measurement ``qᵀq = 1``);
 * ``max_dt`` [s] — a step longer than this is a gap: flagged, counted, and integrated in
   sub-steps of ``sub_dt`` (default max_dt);
-* ``output_rate`` [Hz] — None: a row per event; else rows on a regular grid (the filter
-  predicts to each grid time);
+* ``output_rate`` [Hz] — None: a row per distinct event stamp (after all the events at that
+  stamp); else rows on a regular grid (the filter predicts to each grid time);
 * ``covariance`` — ``diag`` or ``full`` per output row.
 
 ``SensorBinding(stream, role, sensor, columns, inputs, gate, gate_timeout)``: a log stream

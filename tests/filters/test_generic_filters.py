@@ -427,6 +427,18 @@ def test_output_rate_grid() -> None:
     assert res.x.shape[0] == len(res.t_ns)
 
 
+def test_one_output_row_per_stamp_after_all_its_updates() -> None:
+    """Two sensors sampled at the same stamps give one row per stamp (strictly increasing
+    times, as TUM/evo need), holding the state after both updates."""
+    motion, log, bindings, X, t = _simulate("ct_cartesian", n=80, seed=4, model_noise=0.1)
+    assert len(bindings) == 2 and np.array_equal(log["gnss"].t_ns, log["speed"].t_ns)
+    res = run_filter(log, motion, bindings, FilterSpec(), X[0], np.eye(5))
+    assert np.array_equal(res.t_ns, t) and np.all(np.diff(res.t_ns) > 0)
+    only_gnss = run_filter(log, motion, bindings[:1], FilterSpec(), X[0], np.eye(5))
+    assert not np.allclose(res.x, only_gnss.x)  # the speed update is in the rows
+    assert res.counts["speed"]["updates"] == 80
+
+
 def test_gate_rejects_outliers_and_flags_them() -> None:
     """χ² gating (NIS test) rejects injected outliers, counts and flags them per sample."""
     motion, log, bindings, X, _t = _simulate("kinematic", n=100, seed=3, model_noise=0.3)
