@@ -46,7 +46,7 @@ def run_case(config: str, seed: int, duration: float, work: Path) -> dict[str, f
     """Simulate, run and score one config on one seed."""
     from fusecli.cli.evaluate_cmd import load_trajectory
     from fusecli.config import load_config
-    from fusecli.evaluate import score
+    from fusecli.evaluate import enu_frame_shift, score
     from fusecli.io.table import read_table
     from fusecli.run import run, write_outputs
 
@@ -66,6 +66,10 @@ def run_case(config: str, seed: int, duration: float, work: Path) -> dict[str, f
     t, q, pos = load_trajectory(str(out / "trajectory.csv"))
     tr, qr, pr = load_trajectory(str(truth_path))
     cols = read_table(truth_path, str(truth_path)).columns
+    shift = enu_frame_shift(out / "trajectory.csv", cols) if pos is not None else None
+    if shift is not None and not align:  # into the truth's ENU frame (planar: east, north)
+        shift[2] = 0.0 if "pz" not in res.state_names else shift[2]
+        pos = pos + shift
     moving = (np.nan_to_num(cols["moving_v"]) > 0.5) if "moving_v" in cols else None
     s = score(t, q, pos, tr, qr, pr, moving, skip_s=2.0, align=align)
     row = {k: v for k, v in s.as_dict().items() if isinstance(v, float)}
@@ -78,6 +82,8 @@ def run_case(config: str, seed: int, duration: float, work: Path) -> dict[str, f
     if pos is not None and pr is not None and not align and "std_px" in traj:
         pi = np.column_stack([np.interp(t, tr, pr[:, j]) for j in (0, 1)])
         e = np.column_stack([traj["px"], traj["py"]]) - pi
+        if shift is not None:
+            e += shift[:2]
         sig = np.column_stack([traj["std_px"], traj["std_py"]])
         row["nees_position_xy"] = float(np.mean(np.sum((e / sig) ** 2, axis=1)))
     return row

@@ -11,6 +11,7 @@ truth to the estimate's stamps.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -126,3 +127,37 @@ def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
         out.position_final_m = float(err[-1])
         out.position_max_m = float(err.max())
     return out
+
+
+def enu_frame_shift(trajectory: str | Path, truth_columns: dict[str, Any]) -> np.ndarray | None:
+    """Offset (east, north, up) [m] taking a fuse trajectory into the truth's ENU frame.
+
+    fuse's local ENU frame has its origin at the first GNSS fix (``enu_reference`` in the
+    ``report.json`` next to the trajectory); a simulated truth gives its own origin in
+    ``enu_ref_lat/lon/alt`` columns. The two origins are metres apart (the first fix is noisy),
+    so positions are only comparable after this shift (the tangent planes' rotation for such
+    distances is ~1e-7 rad, negligible). None when either reference is missing.
+    """
+    import json
+
+    from fusecli.models.sensors.gnss import LocalENU
+
+    report = Path(trajectory).with_name("report.json")
+    keys = ("enu_ref_lat", "enu_ref_lon", "enu_ref_alt")
+    if not report.is_file() or not all(k in truth_columns for k in keys):
+        return None
+    try:
+        ref = json.loads(report.read_text()).get("enu_reference")
+    except (OSError, ValueError):
+        return None
+    if not isinstance(ref, dict) or not {"lat_deg", "lon_deg", "alt_m"} <= ref.keys():
+        return None
+    lat, lon, alt = (np.asarray(truth_columns[k], dtype=float) for k in keys)
+    ok = np.isfinite(lat) & np.isfinite(lon)
+    if not ok.any():
+        return None
+    i = int(np.argmax(ok))
+    truth_ref = LocalENU(float(lat[i]), float(lon[i]), float(np.nan_to_num(alt[i])))
+    enu = truth_ref.to_enu(np.array([ref["lat_deg"]]), np.array([ref["lon_deg"]]),
+                           np.array([ref["alt_m"]]))
+    return np.asarray(enu, dtype=float).reshape(3)

@@ -78,10 +78,18 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
       fuse evaluate out/trajectory.tum groundtruth.tum --all-samples --json
       fuse evaluate odo/trajectory.csv sample_logs/car.truth.csv --align
     """
-    from fusecli.evaluate import score
+    from fusecli.evaluate import enu_frame_shift, score
 
-    t, q, pos = load_trajectory(trajectory)
+    t, q, pos, est_cols = load_trajectory_columns(trajectory)
     tr, qr, pr, cols = load_trajectory_columns(truth)
+    shift = enu_frame_shift(trajectory, cols) if pos is not None and not align else None
+    if shift is not None:
+        if est_cols and not any(c in est_cols for c in ("z", "pz", "pos_z")):
+            shift[2] = 0.0  # a planar trajectory: compare east and north only
+        pos = pos + shift
+        click.echo(f"fuse: positions shifted by ({shift[0]:.2f}, {shift[1]:.2f}, {shift[2]:.2f}) m "
+                   "from fuse's ENU origin (first GNSS fix, report.json) to the truth's",
+                   err=True)
     moving = None
     if not all_samples:
         for name in ("moving", "moving_v"):

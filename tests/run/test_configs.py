@@ -19,7 +19,7 @@ CASES = {
     "imu.yaml": ("phone.csv", [], {"attitude_inclination_deg": 2.0}),
     "rigid_body.yaml": ("phone.csv", [], {"attitude_inclination_deg": 12.0}),
     "odometry.yaml": ("car.csv", ["--align"], {"position_rmse_m": 60.0}),
-    "vehicle.yaml": ("car.csv", [], {"position_rmse_m": 5.0}),
+    "vehicle.yaml": ("car.csv", [], {"position_rmse_m": 1.5}),  # in the truth's ENU frame
     "tracking_cv.yaml": ("target.csv", [], {"position_rmse_m": 1.5}),
     "tracking_ct.yaml": ("target.csv", [], {"position_rmse_m": 1.5}),
     "sfapp_ahrs.yaml": ("phone_sfapp.txt", [], {"attitude_total_deg": 3.0}),

@@ -69,3 +69,26 @@ def test_score_interpolates_truth():
     s = score(t[::3], q[::3], pos[::3] + offset, t[1:], q[1:], pos[1:])
     assert s.attitude_total_deg == pytest.approx(0.0, abs=1e-6)
     assert s.position_rmse_m == pytest.approx(0.5, rel=1e-9)
+
+
+def test_enu_frame_shift_takes_fuse_positions_into_the_truth_frame(tmp_path):
+    """fuse's ENU origin is its first GNSS fix (report.json); a truth with enu_ref_* columns
+    has its own: the shift is the first origin expressed in the truth's frame."""
+    import json
+
+    from fusecli.evaluate import enu_frame_shift
+    from fusecli.models.sensors.gnss import LocalENU
+
+    truth_ref = LocalENU(58.4, 15.6, 80.0)
+    e, n, u = 3.0, -4.0, 1.5
+    lat, lon, alt = truth_ref.to_lla(np.array([[e, n, u]]))
+    (tmp_path / "report.json").write_text(json.dumps(
+        {"enu_reference": {"lat_deg": float(lat[0]), "lon_deg": float(lon[0]),
+                           "alt_m": float(alt[0])}}))
+    cols = {"enu_ref_lat": np.array([58.4]), "enu_ref_lon": np.array([15.6]),
+            "enu_ref_alt": np.array([80.0])}
+    shift = enu_frame_shift(tmp_path / "trajectory.csv", cols)
+    np.testing.assert_allclose(shift, [e, n, u], atol=1e-6)
+    assert enu_frame_shift(tmp_path / "trajectory.csv", {}) is None
+    (tmp_path / "report.json").write_text("{}")
+    assert enu_frame_shift(tmp_path / "trajectory.csv", cols) is None
