@@ -128,11 +128,14 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
             nis_gate = np.nan
             for attempt in range(2):
 {update}
-                if (attempt == 0 and st == 1 and gto[s] > 0 and rej[s] >= 0
+                if (attempt == 0 and st == 1 and gto[s] > 0 and rej[s] != _lp.NO_RUN
                         and t - rej[s] >= gto[s]):
                     # rejected for gate_timeout: inflate P by covariance matching (E NIS = m)
                     # and apply this one ungated; NIS reported is the one the gate saw
-                    _la.scale(P, max(1.0, nis / m))
+                    lam = max(1.0, nis / m)
+                    _la.scale(P, lam)
+                    if smooth:  # the smoother's prior at this event is the inflated one
+                        _la.scale(sm_Pp[e], lam)
                     nis_gate = nis
                     ts = 0.0
                     flag |= _lp.FORCED
@@ -148,10 +151,10 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                 if st == 0:
                     flag |= _lp.UPDATED
                     if thr[s] <= 0.0 or nis <= thr[s]:  # passed the test: no rejection run
-                        rej[s] = -1
+                        rej[s] = _lp.NO_RUN
                 else:
                     flag |= _lp.REJECTED
-                    if rej[s] < 0:
+                    if rej[s] == _lp.NO_RUN:
                         rej[s] = t
             if not (_la.all_finite(x) and _la.diag_ok(P)):
                 return e, _lp.ERR_NONFINITE
@@ -273,24 +276,26 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 nis = _pf.loglik_nis(Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m], R[s, :m, :m], wl,
                                      lik, tmp, pw)
                 ev_nis[e] = nis
-                if (thr[s] > 0.0 and nis > thr[s] and gto[s] > 0 and rej[s] >= 0
+                if (thr[s] > 0.0 and nis > thr[s] and gto[s] > 0 and rej[s] != _lp.NO_RUN
                         and t - rej[s] >= gto[s]):
                     # rejected for gate_timeout: the weights would be degenerate, so the
                     # measurement enters by an ensemble Kalman step on the cloud, its spread
                     # inflated by covariance matching (E NIS = m); no reweighting
-                    flag |= _lp.FORCED | _lp.UPDATED
                     _pf.randn_zig(rng, Ze)
-                    _pf.ensemble_update(X, wl, Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m],
-                                        R[s, :m, :m], max(1.0, nis / m), Ze, kw)
+                    if _pf.ensemble_update(X, wl, Yh[:, :m], ev_y[e, :m], Lr[s, :m, :m],
+                                           R[s, :m, :m], max(1.0, nis / m), Ze, kw):
+                        flag |= _lp.FORCED | _lp.UPDATED
+                    else:
+                        flag |= _lp.REJECTED
                     _pf.moments_w(X, wl, xm, Pm)
                 elif thr[s] > 0.0 and nis > thr[s]:
                     flag |= _lp.REJECTED
-                    if rej[s] < 0:
+                    if rej[s] == _lp.NO_RUN:
                         rej[s] = t
                 else:
                     flag |= _lp.UPDATED
                     if thr[s] <= 0.0 or nis <= thr[s]:
-                        rej[s] = -1
+                        rej[s] = _lp.NO_RUN
                     ess = _pf.reweight_w(logw, lik, wl)
                     ev_ess[e] = ess
                     if ess < ess_thr * npart:

@@ -25,6 +25,7 @@ INPUT = 8
 OUTPUT_ONLY = 16
 RESAMPLED = 32
 FORCED = 64  # applied without the gate after a rejection run of gate_timeout
+NO_RUN = -(2**63)  # rejection-run start of a sensor that is not being rejected
 
 ERR_PREDICT = 1
 ERR_UPDATE = 2

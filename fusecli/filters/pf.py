@@ -289,7 +289,7 @@ def _moments3(X: Array, w: Array, xm: Array, Pm: Array) -> None:
 
 @njit(cache=True)
 def ensemble_update(X: Array, w: Array, Yh: Array, y: Array, Lr: Array, R: Array, lam: float,
-                    Z: Array, W: Array) -> None:
+                    Z: Array, W: Array) -> bool:
     """Assimilate y by a stochastic ensemble Kalman step on the particles (weights kept).
 
     For a measurement so far in the tail that importance weights would be degenerate (gate
@@ -297,7 +297,8 @@ def ensemble_update(X: Array, w: Array, Yh: Array, y: Array, Lr: Array, R: Array
     by √λ (covariance inflation, λ from covariance matching), then every particle moves by
     ``K (y + L_R z_i − ŷ_i)`` with ``K = P_xy (P_yy + R)⁻¹`` from the weighted cloud and
     standard normals z (perturbed observations: the moved cloud has the posterior spread).
-    Z: ≥ npart·m normals; W: work, ≥ n + 2m + 2 rows of ≥ max(n, m) columns.
+    Z: ≥ npart·m normals; W: work, ≥ n + 2m + 2 rows of ≥ max(n, m) columns. False (nothing
+    applied) when ``P_yy + R`` is not positive definite.
     """
     npart, n = X.shape
     m = Yh.shape[1]
@@ -342,7 +343,7 @@ def ensemble_update(X: Array, w: Array, Yh: Array, y: Array, Lr: Array, R: Array
             for b in range(m):
                 S[a, b] += wi * da * (Yh[i, b] - r[b])
     if not chol(S, L):
-        return
+        return False
     for i in range(npart):
         for a in range(m):
             e = 0.0
@@ -355,6 +356,7 @@ def ensemble_update(X: Array, w: Array, Yh: Array, y: Array, Lr: Array, R: Array
             for a in range(m):
                 d += Pxy[j, a] * r[a]
             X[i, j] += d
+    return True
 
 
 @njit(cache=True)

@@ -160,12 +160,16 @@ def discrete_q_ws(method: int, A: Array, Bw: Array, F: Array, qw: Array, T: floa
         for i in range(n):
             for j in range(n):
                 out[i, j] *= T
+        st[1] = 0.0  # out no longer holds a Van Loan result or its block layout
+        st[3] = 0.0
         return
     Qc = _qc_cached(Bw, qw, ws, st, iws)
     if method == 0:
         for i in range(n):
             for j in range(n):
                 out[i, j] = T * Qc[i, j]
+        st[1] = 0.0
+        st[3] = 0.0
         return
     repeat = abs(T - st[0]) < 1e-9 * T
     if repeat and st[1] == 1.0 and st[3] == 1.0 and _same_A(A, ws):

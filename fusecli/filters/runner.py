@@ -43,7 +43,7 @@ class FilterState:
     particles: Array | None = None
     logw: Array | None = None  # particle log-weights, up to an additive constant
     rng: Array | None = None
-    rejecting: Array | None = None  # per binding: start [ns] of its rejection run, −1: none
+    rejecting: Array | None = None  # per binding: start [ns] of its rejection run (NO_RUN)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -214,7 +214,7 @@ def run_filter(
                 from scipy.special import chdtri  # χ² isf (scipy.stats: ~0.7 s of import)
 
                 thr[k] = float(chdtri(int(mlen[k]), b.gate))
-                if b.gate_timeout is not None and np.isfinite(b.gate_timeout):
+                if b.gate_timeout is not None and b.gate_timeout < 9e9:  # longer: never
                     gto[k] = max(1, round(b.gate_timeout * 1e9))
         y = np.zeros((len(stream), kmax))
         y[:, : vals.shape[1]] = vals
@@ -307,7 +307,7 @@ def run_filter(
             sl = motion.quaternion_slice
             x[sl] /= np.linalg.norm(x[sl])
     t_last = np.array([t_start], dtype=np.int64)
-    rej = np.full(len(sensors), -1, dtype=np.int64)
+    rej = np.full(len(sensors), loop.NO_RUN, dtype=np.int64)
     if state is not None and state.rejecting is not None and len(state.rejecting) == len(rej):
         rej[:] = state.rejecting
     smooth = spec.smoother == "rts"

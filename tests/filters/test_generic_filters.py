@@ -213,6 +213,27 @@ def test_process_noise_reuse_and_block_partition_follow_the_model() -> None:
         np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
 
 
+def test_process_noise_after_a_method_switch_on_the_same_work() -> None:
+    """TQ / TGQGT calls between Van Loan calls on one work set leave no stale cache."""
+    from fusecli.filters.process import discrete_q_ws, q_work
+    from fusecli.models.sampling import van_loan
+
+    m = create_model("rigid_body", {"noise": 0.7})
+    x = m.normalize(m.default_state() + 0.1)
+    u = np.zeros(0)
+    n = m.n
+    A, Bw = m.A(x, u), m.Bw(x, u)
+    F = m.jacobians(x, u, 0.01)[0]
+    qw = np.ascontiguousarray(m.noise_psd, dtype=np.float64)
+    ws, iws, st = q_work(n, Bw.shape[1])
+    out, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    for method, T in ((2, 0.01), (2, 0.01), (0, 0.01), (2, 0.01), (1, 0.01), (2, 0.02)):
+        discrete_q_ws(method, A, Bw, F, qw, T, out, W1, W2, ws, iws, st)
+        if method == 2:
+            ref = van_loan(A, Bw, np.diag(qw), T)[1]
+            np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
 def _into(fn, suffix: str):
     import importlib
 
@@ -491,6 +512,27 @@ def test_gate_timeout_ends_a_lockout_and_gating_resumes(kind: str) -> None:
     assert err < 3.0  # follows the (jumped) measurements again
     rej2 = res.rejected("gnss")
     assert rej2[170] and not forced[170]  # the gate is back in force
+
+
+@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+def test_smoother_across_a_forced_update_and_shifted_stamps(kind: str) -> None:
+    """The RTS smoother sees the inflated prior of a forced update (no smoothed variance
+    above the filtered one, the jump is not smeared back), and the timeout works the same
+    on a log whose stamps are negative."""
+    motion, log, sensor, X, _t = _jumped_log()
+    b = [SensorBinding("gnss", sensor=sensor, gate=1e-4, gate_timeout=1.0)]
+    res = run_filter(log, motion, b, FilterSpec(type=kind, smoother="rts"), X[0], np.eye(4))
+    ratio = res.P_smooth[:, :, 0] / res.P[:, :, 0]
+    assert ratio.max() <= 1.0 + 1e-9
+    before = np.abs(res.x_smooth[60:80, :2] - X[60:80, :2]).max()
+    assert before < 3.0, before
+    shifted = testing.make_log({"gnss": (log["gnss"].t_ns - 100_000_000_000,
+                                         log["gnss"].values)})
+    neg = run_filter(shifted, motion, b, FilterSpec(type=kind), X[0], np.eye(4))
+    assert neg.counts["gnss"] == res.counts["gnss"] and neg.counts["gnss"]["forced"] > 0
+    huge = [SensorBinding("gnss", sensor=sensor, gate=1e-4, gate_timeout=1e11)]
+    never = run_filter(log, motion, huge, FilterSpec(type=kind), X[0], np.eye(4))
+    assert never.counts["gnss"]["forced"] == 0
 
 
 def test_rejection_run_survives_save_and_restore() -> None:
