@@ -173,15 +173,48 @@ def read_table(
     for pa_name in table.column_names:
         col = table.column(pa_name)
         name = rename[pa_name]
-        if col.null_count:
-            missing[name] = col.is_null().to_numpy(zero_copy_only=False)
-            fill = 0 if name in int_columns else np.nan
-            columns[name] = col.fill_null(fill).to_numpy()
-        else:
-            missing[name] = np.zeros(table.num_rows, dtype=bool)
-            columns[name] = col.to_numpy()
+        columns[name], missing[name] = _values(col, 0 if name in int_columns else np.nan)
     return Table(source, [n for n in names if n in wanted], columns, missing,
                  first_data_line, delim)
+
+
+_NUMPY_TYPES = {pa.float64(): np.float64, pa.int64(): np.int64}
+
+
+def _bits(buf: pa.Buffer, offset: int, n: int) -> np.ndarray:
+    """n bits of an arrow bitmap from bit ``offset`` as a bool array."""
+    bits = np.frombuffer(buf, dtype=np.uint8)
+    return np.unpackbits(bits, bitorder="little")[offset:offset + n].astype(bool)
+
+
+def _values(col: pa.ChunkedArray, fill: float) -> tuple[np.ndarray, np.ndarray]:
+    """(values with ``fill`` where missing, missing mask) of a column, as numpy arrays.
+
+    ``to_numpy`` and ``fill_null`` import pandas (~0.4 s per run: pyarrow checks for its types
+    and builds a scalar from the fill value). For a float64/int64 column in one chunk (every
+    log up to ~100 k rows) the data buffer already is the numpy array (a read-only view when
+    nothing is missing, else a filled copy) and the validity bitmap gives the mask. Columns of
+    several chunks (large files, where 0.4 s does not matter) and other types take pyarrow's
+    path: its arrays come from arrow's pool, which measured a 70 MB lower peak RSS on a
+    1.44 M-row file than numpy copies.
+    """
+    dtype = _NUMPY_TYPES.get(col.type)
+    n = len(col)
+    if dtype is None or col.num_chunks != 1:
+        if col.null_count:
+            return (col.fill_null(fill).to_numpy(),
+                    col.is_null().to_numpy(zero_copy_only=False))
+        return col.to_numpy(), np.zeros(n, dtype=bool)
+    ch = col.chunk(0)
+    bufs = ch.buffers()
+    values = np.frombuffer(bufs[1], dtype=dtype, count=n,
+                           offset=ch.offset * np.dtype(dtype).itemsize)
+    if not ch.null_count:
+        return values, np.zeros(n, dtype=bool)
+    missing = ~_bits(bufs[0], ch.offset, n)
+    values = values.copy()
+    values[missing] = fill
+    return values, missing
 
 
 def _full(data: bytes | Path) -> bytes:
