@@ -41,3 +41,29 @@ def test_user_error_exit_code_2_as_process(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "file not found" in proc.stderr
+
+
+def test_first_compilation_is_announced_once():
+    """A numba compilation inside compile_notice is announced once; none: silent."""
+    from numba import njit
+
+    from fusecli.jitnotice import NOTICE, compile_notice
+
+    said: list[str] = []
+
+    @njit  # not cached: compiles in every process
+    def _twice(x):
+        return 2 * x
+
+    @njit
+    def _thrice(x):
+        return 3 * x
+
+    with compile_notice(said.append):
+        _twice(1)
+        _thrice(1)
+    assert said == [NOTICE]
+    said.clear()
+    with compile_notice(said.append):
+        _twice(2)  # already compiled
+    assert said == []

@@ -82,9 +82,13 @@ def command(
     log = read_log(list(logs), mapping if mapping is not None else cfg.get("input"), fmt)
     for w in log.warnings:
         click.echo(f"fuse: warning: {w}", err=True)
-    calib = calibrate_log(
-        log, cfg.get("calibrate"), progress=lambda m: click.echo(f"fuse calibrate: {m}", err=True)
-    )
+    from fusecli.jitnotice import compile_notice
+
+    def say(msg: str) -> None:
+        click.echo(f"fuse calibrate: {msg}", err=True)
+
+    with compile_notice(say):
+        calib = calibrate_log(log, cfg.get("calibrate"), progress=say)
     for what, why in calib.not_calibrated.items():
         click.echo(f"fuse calibrate: not calibrated: {what}: {why}", err=True)
     text = dump_calibration(calib)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable
 
 import click
 
 from fusecli.cli.options import INPUT
-from fusecli.config import load_config
+from fusecli.config import Config, load_config
 
 
 @click.command("run")
@@ -53,11 +54,21 @@ def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str
                           hint="-o OUTDIR writes the result files; -o - streams the trajectory")
     if calibration == "-" and "-" in logs:
         raise ConfigError("stdin cannot carry both the calibration and the log", where="fuse run")
-    from fusecli.run import run, write_outputs
 
     def say(msg: str) -> None:
         if not quiet:
             click.echo(f"fuse: {msg}", err=True)
+
+    from fusecli.jitnotice import compile_notice
+
+    with compile_notice(say):
+        _run_and_write(cfg, logs, output, calibration, mapping, no_rerun, say)
+
+
+def _run_and_write(cfg: Config, logs: tuple[str, ...], output: str, calibration: str | None,
+                   mapping: str | None, no_rerun: bool, say: Callable[[str], None]) -> None:
+    """The job of ``fuse run`` once the arguments are checked."""
+    from fusecli.run import run, write_outputs
 
     result = run(cfg, list(logs), calibration=calibration, mapping=mapping, say=say)
     for w in result.warnings:
