@@ -124,6 +124,17 @@ def right_E(M: Array, x: Array, qs: int, out: Array) -> None:
 
 
 @njit(cache=True)
+def _eplus_rows(M: Array, x: Array, qs: int, G: Array) -> None:
+    """The quaternion rows of ``E⁺(x) M``: ``G[a, j] = 2 Σ_b S̄(q)[b, a] M[qs + b, j]``."""
+    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
+    for j in range(M.shape[1]):
+        m0, m1, m2, m3 = M[qs, j], M[qs + 1, j], M[qs + 2, j], M[qs + 3, j]
+        G[0, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
+        G[1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
+        G[2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+
+
+@njit(cache=True)
 def left_Eplus(M: Array, x: Array, qs: int, out: Array) -> None:
     """``out = E⁺(x) M`` for M (n, c) → out (n_e, c)."""
     n, c = M.shape
@@ -132,18 +143,13 @@ def left_Eplus(M: Array, x: Array, qs: int, out: Array) -> None:
             for j in range(c):
                 out[i, j] = M[i, j]
         return
-    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(qs):
         for j in range(c):
             out[i, j] = M[i, j]
     for i in range(qs + 4, n):
         for j in range(c):
             out[i - 1, j] = M[i, j]
-    for j in range(c):
-        m0, m1, m2, m3 = M[qs, j], M[qs + 1, j], M[qs + 2, j], M[qs + 3, j]
-        out[qs, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
-        out[qs + 1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
-        out[qs + 2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+    _eplus_rows(M, x, qs, out[qs:qs + 3])
 
 
 @njit(cache=True)
@@ -155,14 +161,8 @@ def jac_to_err(F: Array, x: Array, xn: Array, qs: int, work: Array, out: Array) 
             for j in range(n):
                 out[i, j] = F[i, j]
         return
-    # G = E⁺(xn) rows of the quaternion: G[a, j] = 2 Σ_b S̄(xn)[b, a] F[qs + b, j]
-    w, qx, qy, qz = xn[qs], xn[qs + 1], xn[qs + 2], xn[qs + 3]
     G = work
-    for j in range(n):
-        m0, m1, m2, m3 = F[qs, j], F[qs + 1, j], F[qs + 2, j], F[qs + 3, j]
-        G[0, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
-        G[1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
-        G[2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+    _eplus_rows(F, xn, qs, G)
     w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(n - 1):
         if qs <= i < qs + 3:
@@ -193,11 +193,7 @@ def cov_to_err(Q: Array, xn: Array, qs: int, work: Array, work2: Array, out: Arr
         return
     w, qx, qy, qz = xn[qs], xn[qs + 1], xn[qs + 2], xn[qs + 3]
     G = work
-    for j in range(n):
-        m0, m1, m2, m3 = Q[qs, j], Q[qs + 1, j], Q[qs + 2, j], Q[qs + 3, j]
-        G[0, j] = 2.0 * (-qx * m0 + w * m1 + qz * m2 - qy * m3)
-        G[1, j] = 2.0 * (-qy * m0 - qz * m1 + w * m2 + qx * m3)
-        G[2, j] = 2.0 * (-qz * m0 + qy * m1 - qx * m2 + w * m3)
+    _eplus_rows(Q, xn, qs, G)
     for i in range(n - 1):
         if qs <= i < qs + 3:
             a = i - qs
