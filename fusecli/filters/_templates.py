@@ -174,6 +174,24 @@ EKF_PREDICT = '''{fprop}
                 ok = _ekf.ekf_predict(x, P, xn, Fm, Qf, qs, qn, smooth, Phi, Fe, Qe, Ene, Fne,
                                       Pn, SW, nz, cnt)'''
 
+# the same with models that give their error-state F_e and Q_e (``{fast}``: per motion slot
+# ``fast = _jacei{k}(…, Fe) and _Qei{k}(…, Qe)``); the generic route otherwise
+EKF_PREDICT_FAST = '''{fprop}
+                fast = False
+                if route == 0 and qmeth == 2 and qs >= 0:
+{fast}
+                if fast:
+                    ok = _ekf.ekf_predict_err(x, P, xn, Fe, Qe, qs, qn, smooth, Phi, Pn, SW,
+                                              nz, cnt)
+                else:
+{step}
+                    {noise}
+                    ok = _ekf.ekf_predict(x, P, xn, Fm, Qf, qs, qn, smooth, Phi, Fe, Qe, Ene,
+                                          Fne, Pn, SW, nz, cnt)'''
+FAST_BRANCH = '''                    if mid == {k}:
+                        fast = (_jacei{k}(x, u, h, mp, Fe)
+                                and _Qei{k}(x, u, h, mp, qw, Qe))'''
+
 EKF_UPDATE = '''{dispatch}
             st, nis = _ekf.ekf_update_auto(x, P, yv[:m], yh[:m], Hm[:m], R[s, :m, :m], ts, qs,
                                            He, upd, xtmp, nzi, rdiag[s])'''

@@ -99,7 +99,9 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
     kernel's result is copied into the preallocated array. The PF (all particles) and the UKF
     (all sigma points) propagate with one ``<f>_rows_into(X, u, w, T, p, out)`` call when the
-    model has one (no per-row calls: a row view passed to a call costs ~50 ns).
+    model has one (no per-row calls: a row view passed to a call costs ~50 ns). The EKF uses a
+    model's error-state ``<jac>_Fe_into`` and ``<Bw>_Qe_into`` (both must exist; each returns
+    False when it does not apply) for the default route with van_loan noise.
     """
     T = _templates
     imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
@@ -114,7 +116,15 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
         ai = _calls(k, "_A", A, "_into", imports)
         bi = _calls(k, "_Bw", Bw, "_into", imports)
         ri = _calls(k, "_fr", f, "_rows_into", imports) if kind in ("pf", "ukf") else ""
-        mcalls.append((fi, ji, ai, bi, ri))
+        ei = ""
+        if kind == "ekf":  # the model's own error-state F_e and Q_e (models with a quaternion)
+            fe = _into_name(jac, "_Fe_into")
+            qe = _into_name(Bw, "_Qe_into")
+            if fe is not None and qe is not None:
+                imports.append(f"from {fe[0]} import {fe[1]} as _jacei{k}")
+                imports.append(f"from {qe[0]} import {qe[1]} as _Qei{k}")
+                ei = "i"
+        mcalls.append((fi, ji, ai, bi, ri, ei))
     scalls = []
     for k, (h, H) in enumerate(sensors):
         for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
@@ -149,7 +159,7 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     fprop += f"\n{ind}else:\n{ind}    pass"
     steps = []
     for k in range(len(motions)):
-        _, ji, ai, bi, _ = mcalls[k]
+        _, ji, ai, bi, _, _ = mcalls[k]
         acall = (f"_Ai{k}({xs}, u, mp, Am)" if ai else f"_la.copy2(Am, _A{k}({xs}, u, mp))")
         bcall = (f"_Bwi{k}({xs}, u, mp, Bwm)" if bi
                  else f"_la.copy2(Bwm, _Bw{k}({xs}, u, mp))")
@@ -180,8 +190,14 @@ def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]
     if kind == "pf":
         text += T.PF.format(step=step, noise=T.NOISE, dispatch=dispatch, fprop=fprop)
     else:
-        pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
-            step=step, noise=T.NOISE, fprop=fprop)
+        fast = [T.FAST_BRANCH.format(k=k) for k in range(len(motions)) if mcalls[k][5]]
+        if kind == "ekf" and fast:
+            step4 = "\n".join("    " + line if line else line for line in step.split("\n"))
+            pred = T.EKF_PREDICT_FAST.format(step=step4, noise=T.NOISE, fprop=fprop,
+                                             fast="\n".join(fast))
+        else:
+            pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
+                step=step, noise=T.NOISE, fprop=fprop)
         upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
         upd = "\n".join("    " + line if line else line for line in upd.split("\n"))
         text += (T.KF.replace("{predict}", pred).replace("{update}", upd)

@@ -6,7 +6,10 @@ Time update over T (u held, w = 0), with ``F = ∂f/∂x`` by the route the mode
 
     x⁻ = f(x, u, 0, T),   P⁻ = F_e P F_eᵀ + Q_e,   F_e = E⁺(x⁻) F E(x),  Q_e = E⁺ Q̄ E⁺ᵀ
 
-with Q̄ the model's discrete process noise (``process.discrete_q``). Measurement update
+with Q̄ the model's discrete process noise (``process.discrete_q``). A model with a quaternion
+may give ``F_e`` and ``Q_e`` itself (``<jac>_Fe_into``, ``<Bw>_Qe_into``: the exact
+discretisation of its linearised error dynamics, used with the default route and van_loan
+noise), which ``ekf_predict_err`` applies directly. Measurement update
 (H_e = H E(x⁻), ν = y − h(x⁻)):
 
     S = H_e P Hₑᵀ + R,   K = P Hₑᵀ S⁻¹,   NIS = νᵀ S⁻¹ ν
@@ -273,6 +276,21 @@ def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn:
     normalize_quat(xn, qs)
     jac_to_err(F, x, xn, qs, Fne, Fe)
     cov_to_err(Qf, xn, qs, Fne, Ene, Qe)
+    if smooth:
+        matmul_into(Fe, Phi, Pn)
+        copy2(Phi, Pn)
+    sandwich_inplace(Fe, P, Qe, W, Pn, nz, cnt)
+    copy1(x, xn)
+    normalize_quat(x, qn)
+    return all_finite(x) and diag_ok(P)
+
+
+@njit(cache=True)
+def ekf_predict_err(x: Array, P: Array, xn: Array, Fe: Array, Qe: Array, qs: int, qn: int,
+                    smooth: bool, Phi: Array, Pn: Array, W: Array, nz: Array,
+                    cnt: Array) -> bool:
+    """``ekf_predict`` with the model's own error-state ``F_e`` and ``Q_e`` (no E maps)."""
+    normalize_quat(xn, qs)
     if smooth:
         matmul_into(Fe, Phi, Pn)
         copy2(Phi, Pn)

@@ -244,3 +244,54 @@ def test_kernels_are_cached_module_level_globals() -> None:
     for _ in range(5):
         x = m.f(x, None, None, 0.01)
     np.testing.assert_allclose(loop(x0, 5), x, atol=1e-12)
+
+
+def test_rigid_body_error_state_kernels() -> None:
+    """rigid_body's closed-form error-state F_e equals E⁺(x⁺) F E(x) of its exact Jacobian and
+    expm of the linearised error dynamics; its Q_e equals their Van Loan integral (expm of the
+    block matrix, scipy) — including fast rotation and long steps."""
+    from fusecli.filters.manifold import jac_to_err
+    from fusecli.models.motion.rigid_body import (
+        rb_Bw_Qe_into,
+        rb_f_into,
+        rb_jac_F_into,
+        rb_jac_Fe_into,
+    )
+    from fusecli.models.sampling import van_loan
+
+    m = create_model("rigid_body", {"noise": [0.3, 0.4, 0.5, 0.7, 0.2, 0.9, 1e-3, 2e-3, 3e-3,
+                                              1e-4, 2e-4, 3e-4]})
+    rng = np.random.default_rng(3)
+    u = np.zeros(0)
+    for T in (0.002, 0.01, 0.2):
+        for om in (np.zeros(3), np.array([0.1, -0.2, 0.3]), np.array([3.0, -5.0, 2.0])):
+            x = m.default_state()
+            x[:9] = rng.standard_normal(9)
+            q = rng.standard_normal(4)
+            x[9:13] = q / np.linalg.norm(q)
+            x[13:16] = om
+            Fe, Qe = np.zeros((21, 21)), np.zeros((21, 21))
+            assert rb_jac_Fe_into(x, u, T, m.p, Fe) and rb_Bw_Qe_into(x, u, T, m.p,
+                                                                     m.noise_psd, Qe)
+            F, xn = np.zeros((22, 22)), np.zeros(22)
+            rb_jac_F_into(x, u, T, m.p, F)
+            rb_f_into(x, u, np.zeros(12), T, m.p, xn)
+            mapped = np.zeros((21, 21))
+            jac_to_err(F, x, xn, 9, np.zeros((21, 22)), mapped)
+            np.testing.assert_allclose(Fe, mapped, atol=1e-14)
+            Ae, Ge = np.zeros((21, 21)), np.zeros((21, 12))
+            for k in range(6):
+                Ae[k, k + 3] = 1.0
+            Ae[9:12, 9:12] = -np.array([[0, -om[2], om[1]], [om[2], 0, -om[0]],
+                                        [-om[1], om[0], 0]])
+            Ae[9:12, 12:15] = np.eye(3)
+            for i in range(3):
+                Ge[6 + i, i] = 1.0
+            for i in range(9):
+                Ge[12 + i, 3 + i] = 1.0
+            Fv, Qv = van_loan(Ae, Ge, np.diag(m.noise_psd), T)
+            np.testing.assert_allclose(Fe, Fv, atol=1e-14)
+            np.testing.assert_allclose(Qe, Qv, rtol=1e-9, atol=1e-12 * np.abs(Qv).max())
+            assert np.array_equal(Qe, Qe.T)
+    euler = create_model("rigid_body", {"discretization": "euler"})
+    assert not rb_jac_Fe_into(x, u, 0.01, euler.p, np.zeros((21, 21)))  # generic path then
