@@ -20,7 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
-from fusecli.models.rotation import _sinc_half, quat_log, quat_mul
+from fusecli.models.rotation import _sinc_half
 
 Array = np.ndarray
 
@@ -71,11 +71,20 @@ def boxminus(x1: Array, x0: Array, qs: int, out: Array) -> None:
         out[i] = x1[i] - x0[i]
     for i in range(qs + 4, n):
         out[i - 1] = x1[i] - x0[i]
-    q0 = x0[qs:qs + 4]
-    qc = np.array([q0[0], -q0[1], -q0[2], -q0[3]])
-    r = quat_log(quat_mul(qc, x1[qs:qs + 4]))
-    for k in range(3):
-        out[qs + k] = r[k]
+    # δq = q₀* ⊗ q₁ and its rotation vector (as quat_log), in scalars: no allocation
+    aw, ax, ay, az = x0[qs], -x0[qs + 1], -x0[qs + 2], -x0[qs + 3]
+    bw, bx, by, bz = x1[qs], x1[qs + 1], x1[qs + 2], x1[qs + 3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    vx = aw * bx + ax * bw + ay * bz - az * by
+    vy = aw * by - ax * bz + ay * bw + az * bx
+    vz = aw * bz + ax * by - ay * bx + az * bw
+    if w < 0:
+        w, vx, vy, vz = -w, -vx, -vy, -vz
+    nv = math.sqrt(vx * vx + vy * vy + vz * vz)
+    k = 2.0 / w if nv < 1e-12 else 2.0 * math.atan2(nv, w) / nv
+    out[qs] = k * vx
+    out[qs + 1] = k * vy
+    out[qs + 2] = k * vz
 
 
 @njit(cache=True)
