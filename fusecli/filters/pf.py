@@ -182,7 +182,7 @@ def loglik_nis(Yh: Array, y: Array, Lr: Array, R: Array, w: Array, lik: Array,
     """``gauss_loglik`` into lik and the returned ``nis_w`` (two states: one fused pass)."""
     npart, m = Yh.shape
     if m != 2:
-        gauss_loglik(Yh, y, Lr, lik, tmp)
+        gauss_loglik_ws(Yh, y, Lr, lik, W[0, :m], W[1, :m])  # free rows until nis_w
         return nis_w(Yh, w, y, R, W)
     l00, l10, l11 = Lr[0, 0], Lr[1, 0], Lr[1, 1]
     i00 = 1.0 / l00
@@ -496,9 +496,14 @@ def chol_psd(Q: Array, L: Array) -> None:
 @njit(cache=True)
 def gauss_loglik(Yh: Array, y: Array, Lr: Array, out: Array, tmp: Array) -> None:
     """``out[i] = −½ (y − Yh[i])ᵀ R⁻¹ (y − Yh[i])`` with ``R = Lr Lrᵀ``."""
+    m = Yh.shape[1]
+    gauss_loglik_ws(Yh, y, Lr, out, np.empty(m), np.empty(m))
+
+
+@njit(cache=True)
+def gauss_loglik_ws(Yh: Array, y: Array, Lr: Array, out: Array, v: Array, t: Array) -> None:
+    """``gauss_loglik`` with work vectors v, t (≥ m each): no allocation."""
     npart, m = Yh.shape
-    v = np.empty(m)
-    t = np.empty(m)
     for i in range(npart):
         for a in range(m):
             v[a] = y[a] - Yh[i, a]
