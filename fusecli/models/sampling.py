@@ -40,7 +40,6 @@ import cmath
 import math
 
 import numpy as np
-import scipy.linalg as sla
 from numba import njit
 
 from fusecli.errors import ModelError
@@ -49,6 +48,13 @@ C2D_METHODS = ("zoh", "foh", "bil")
 NOISE_METHODS = ("TQ", "TGQGT", "van_loan")
 
 Array = np.ndarray
+
+
+def _expm(M: Array) -> Array:
+    """``scipy.linalg.expm``, imported on first use (0.2 s that the compiled loops never need)."""
+    from scipy.linalg import expm
+
+    return expm(M)
 
 
 def _mat(a: Array | None, rows: int, cols: int) -> Array:
@@ -83,7 +89,7 @@ def c2d(
         big[:n, :n] = A * T
         big[:n, n : n + m] = B * T
         big[n : n + m, n + m :] = np.eye(m)
-        E = sla.expm(big)
+        E = _expm(big)
         Phi, G0, G1 = E[:n, :n], E[:n, n : n + m], E[:n, n + m :]
         G = G0 + (Phi - np.eye(n)) @ G1
         return Phi, G, C.copy(), D + C @ G1
@@ -106,7 +112,7 @@ def zoh(A: Array, B: Array, T: float) -> tuple[Array, Array]:
     big = np.zeros((n + m, n + m))
     big[:n, :n] = A * T
     big[:n, n:] = B * T
-    E = sla.expm(big)
+    E = _expm(big)
     return E[:n, :n], E[:n, n:]
 
 
@@ -131,7 +137,7 @@ def van_loan(A: Array, Bw: Array, Qw: Array, T: float) -> tuple[Array, Array]:
     big[:n, :n] = -A * T
     big[:n, n:] = Bw @ np.atleast_2d(Qw) @ Bw.T * T
     big[n:, n:] = A.T * T
-    E = sla.expm(big)
+    E = _expm(big)
     F = E[n:, n:].T
     Qd = F @ E[:n, n:]
     return F, 0.5 * (Qd + Qd.T)
@@ -145,7 +151,7 @@ def discretize_noise(
         return noise_tq(Bw, Qw, T)
     if method == "TGQGT":
         if F is None:
-            F = sla.expm(np.asarray(A, dtype=np.float64) * T)
+            F = _expm(np.asarray(A, dtype=np.float64) * T)
         return noise_tgqgt(F, Bw, Qw, T)
     if method == "van_loan":
         return van_loan(A, Bw, Qw, T)[1]
