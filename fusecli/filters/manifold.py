@@ -111,6 +111,22 @@ def _sbar(q: Array, Sb: Array) -> None:
 
 
 @njit(cache=True)
+def _row_times_E(M: Array, r: int, x: Array, qs: int, out: Array, i: int) -> None:
+    """``out[i] = M[r] E(x)``: one row, the quaternion columns through ½ S̄(q)."""
+    n = M.shape[1]
+    for j in range(qs):
+        out[i, j] = M[r, j]
+    for j in range(qs + 4, n):
+        out[i, j - 1] = M[r, j]
+    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
+    m0, m1, m2, m3 = M[r, qs], M[r, qs + 1], M[r, qs + 2], M[r, qs + 3]
+    # S̄(q) = [[-x, -y, -z], [w, -z, y], [z, w, -x], [-y, x, w]]
+    out[i, qs] = 0.5 * (-m0 * qx + m1 * w + m2 * qz - m3 * qy)
+    out[i, qs + 1] = 0.5 * (-m0 * qy - m1 * qz + m2 * w + m3 * qx)
+    out[i, qs + 2] = 0.5 * (-m0 * qz + m1 * qy - m2 * qx + m3 * w)
+
+
+@njit(cache=True)
 def right_E(M: Array, x: Array, qs: int, out: Array) -> None:
     """``out = M E(x)`` for M (r, n) → out (r, n_e)."""
     r, n = M.shape
@@ -119,17 +135,8 @@ def right_E(M: Array, x: Array, qs: int, out: Array) -> None:
             for j in range(n):
                 out[i, j] = M[i, j]
         return
-    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(r):
-        for j in range(qs):
-            out[i, j] = M[i, j]
-        for j in range(qs + 4, n):
-            out[i, j - 1] = M[i, j]
-        m0, m1, m2, m3 = M[i, qs], M[i, qs + 1], M[i, qs + 2], M[i, qs + 3]
-        # S̄(q) = [[-x, -y, -z], [w, -z, y], [z, w, -x], [-y, x, w]]
-        out[i, qs] = 0.5 * (-m0 * qx + m1 * w + m2 * qz - m3 * qy)
-        out[i, qs + 1] = 0.5 * (-m0 * qy - m1 * qz + m2 * w + m3 * qx)
-        out[i, qs + 2] = 0.5 * (-m0 * qz + m1 * qy - m2 * qx + m3 * w)
+        _row_times_E(M, i, x, qs, out, i)
 
 
 @njit(cache=True)
@@ -172,22 +179,11 @@ def jac_to_err(F: Array, x: Array, xn: Array, qs: int, work: Array, out: Array) 
         return
     G = work
     _eplus_rows(F, xn, qs, G)
-    w, qx, qy, qz = x[qs], x[qs + 1], x[qs + 2], x[qs + 3]
     for i in range(n - 1):
         if qs <= i < qs + 3:
-            r = i - qs
-            src = G
+            _row_times_E(G, i - qs, x, qs, out, i)
         else:
-            r = i if i < qs else i + 1
-            src = F
-        for j in range(qs):
-            out[i, j] = src[r, j]
-        for j in range(qs + 4, n):
-            out[i, j - 1] = src[r, j]
-        m0, m1, m2, m3 = src[r, qs], src[r, qs + 1], src[r, qs + 2], src[r, qs + 3]
-        out[i, qs] = 0.5 * (-m0 * qx + m1 * w + m2 * qz - m3 * qy)
-        out[i, qs + 1] = 0.5 * (-m0 * qy - m1 * qz + m2 * w + m3 * qx)
-        out[i, qs + 2] = 0.5 * (-m0 * qz + m1 * qy - m2 * qx + m3 * w)
+            _row_times_E(F, i if i < qs else i + 1, x, qs, out, i)
 
 
 @njit(cache=True)

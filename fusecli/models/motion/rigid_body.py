@@ -132,6 +132,21 @@ def rb_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> N
 
 
 @njit(cache=True)
+def _eye_kinematic_into(F: Array, T: float) -> None:
+    """``F ← I`` with the exact triple-integrator blocks of (p, v, a) (rows 0–8)."""
+    n = F.shape[0]
+    for i in range(n):
+        for j in range(n):
+            F[i, j] = 0.0
+        F[i, i] = 1.0
+    T2 = 0.5 * T * T
+    for k in range(3):
+        F[k, 3 + k] = T
+        F[k, 6 + k] = T2
+        F[3 + k, 6 + k] = T
+
+
+@njit(cache=True)
 def rb_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
     """``F = rb_jac(x, u, T, p)[0]`` written into F (22×22) without allocating."""
     if 0.5 < p[0] < 1.5:
@@ -140,15 +155,7 @@ def rb_jac_F_into(x: Array, u: Array, T: float, p: Array, F: Array) -> None:
             for j in range(22):
                 F[i, j] = Fr[i, j]
         return
-    for i in range(22):
-        for j in range(22):
-            F[i, j] = 0.0
-        F[i, i] = 1.0
-    T2 = 0.5 * T * T
-    for k in range(3):
-        F[k, 3 + k] = T
-        F[k, 6 + k] = T2
-        F[3 + k, 6 + k] = T
+    _eye_kinematic_into(F, T)
     r0, r1, r2 = x[13] * T, x[14] * T, x[15] * T
     a = 0.5 * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
     sig = 0.5 * _sinc_half(a)
@@ -266,15 +273,7 @@ def rb_jac_Fe_into(x: Array, u: Array, T: float, p: Array, Fe: Array) -> bool:
     quaternion step is the exact (zoh) one, whose Jacobian this is."""
     if p[0] != 0.0:
         return False
-    for i in range(21):
-        for j in range(21):
-            Fe[i, j] = 0.0
-        Fe[i, i] = 1.0
-    T2 = 0.5 * T * T
-    for k in range(3):
-        Fe[k, 3 + k] = T
-        Fe[k, 6 + k] = T2
-        Fe[3 + k, 6 + k] = T
+    _eye_kinematic_into(Fe, T)
     p0, p1, p2 = x[13] * T, x[14] * T, x[15] * T
     a, b, c = _abc(p0 * p0 + p1 * p1 + p2 * p2)
     _so3_into(p0, p1, p2, -a, b, Fe, 9, 9, 1.0)       # Exp(φ)ᵀ
