@@ -98,9 +98,34 @@ def numpy_ekf(m, sensor, t, Y, x0, P0) -> None:
 LOAD = [0.0]
 
 
+def machine_check() -> float:
+    """Best CPU time of a fixed scalar numba loop (2·10⁸ iterations): how fast the VM is now.
+
+    On this shared VM the same code runs up to ~1.75× slower in some periods; this number,
+    printed next to the rates, tells such a period from a regression.
+    """
+    from numba import njit
+
+    @njit
+    def spin(n: int) -> float:
+        s = 0.0
+        for i in range(n):
+            s += (i % 7) * 1e-9
+        return s
+
+    spin(10)
+    best_t = np.inf
+    for _ in range(3):
+        c0 = time.process_time()
+        spin(200_000_000)
+        best_t = min(best_t, time.process_time() - c0)
+    return best_t
+
+
 def main() -> None:
     """Run all benchmarks and print the table."""
     LOAD[0] = os.getloadavg()[0]
+    check_before = machine_check()
     quick = "--quick" in sys.argv
     repeats = 5 if "--repeats5" in sys.argv else 3
     rows = []
@@ -199,6 +224,9 @@ def main() -> None:
                          check=True)
     wall = time.perf_counter() - t0
     print(f"load average before the run: {LOAD[0]:.2f}; best of {repeats} (Python loops: 1)")
+    print(f"machine check: a fixed compiled loop took {check_before:.3f} s before and "
+          f"{machine_check():.3f} s after the runs (0.19 s on this 2-core VM when it is not "
+          "throttled; rates scale inversely)")
     print(f"{'test':58s} {'rate (wall)':>12s} {'':9s} {'rate (CPU)':>12s}")
     for name, rate, unit, cpu_rate in rows:
         print(f"{name:58s} {rate:12,.0f} {unit:9s} {cpu_rate:12,.0f}")
