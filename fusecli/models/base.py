@@ -24,6 +24,15 @@ Attributes
   ``__name__`` give their import path); the discretised-linearisation Jacobian is
   ``fusecli.models.sampling.zoh_nb(A(x,u,p), Bw(x,u,p), T)``.
 
+  Optional allocation-free variants in the same module, found by name by the generated filter
+  loops (``fusecli.filters.codegen``): ``<f>_into``, ``<jac>_F_into``, ``<A>_into``,
+  ``<Bw>_into``, ``<f>_rows_into`` (every row of a matrix of states: particles, sigma
+  points) and, for a model with a quaternion, its error-state transition and process noise
+  ``<jac>_Fe_into(x, u, T, p, Fe) -> bool`` and ``<Bw>_Qe_into(x, u, T, p, qw, Qe) -> bool``
+  (right perturbation ``q = q̂ ⊗ Exp(δθ)``; the exact discretisation of the linearised error
+  dynamics, used by the EKF with the default route and van_loan noise; False: not
+  applicable, the generic path runs). ``rigid_body`` has all of them.
+
 Methods (x, u, w are (n,), (n_u,), (n_w,) float arrays; ``u``/``w`` may be ``None`` = 0)
 
 * ``a(x, u, w)``, ``f(x, u, w, T)``, ``A(x, u)``, ``Bw(x, u)``;
