@@ -295,3 +295,34 @@ def test_rigid_body_error_state_kernels() -> None:
             assert np.array_equal(Qe, Qe.T)
     euler = create_model("rigid_body", {"discretization": "euler"})
     assert not rb_jac_Fe_into(x, u, 0.01, euler.p, np.zeros((21, 21)))  # generic path then
+
+
+def test_quaternion_double_integrated_error_state_kernels() -> None:
+    """The (δθ, δω) error-state F_e / Q_e of quaternion_double_integrated: equal to the mapped
+    exact Jacobian, expm of the error dynamics and their Van Loan integral."""
+    from fusecli.filters.manifold import jac_to_err
+    from fusecli.models.motion.quaternion import qdi_Bw_Qe_into, qdi_f, qdi_jac, qdi_jac_Fe_into
+    from fusecli.models.sampling import van_loan
+
+    m = create_model("quaternion_double_integrated", {"noise": [0.7, 0.2, 0.9]})
+    rng = np.random.default_rng(5)
+    u = np.zeros(0)
+    for T in (0.005, 0.05, 0.3):
+        for om in (np.zeros(3), np.array([0.4, 0.1, -0.2]), np.array([-4.0, 2.0, 3.0])):
+            q = rng.standard_normal(4)
+            x = np.concatenate([q / np.linalg.norm(q), om])
+            Fe, Qe = np.zeros((6, 6)), np.zeros((6, 6))
+            assert qdi_jac_Fe_into(x, u, T, m.p, Fe) and qdi_Bw_Qe_into(x, u, T, m.p,
+                                                                      m.noise_psd, Qe)
+            F = qdi_jac(x, u, T, m.p)[0]
+            mapped = np.zeros((6, 6))
+            jac_to_err(F, x, qdi_f(x, u, np.zeros(3), T, m.p), 0, np.zeros((6, 7)), mapped)
+            np.testing.assert_allclose(Fe, mapped, atol=1e-14)
+            Ae = np.zeros((6, 6))
+            Ae[0:3, 0:3] = -np.array([[0, -om[2], om[1]], [om[2], 0, -om[0]],
+                                      [-om[1], om[0], 0]])
+            Ae[0:3, 3:6] = np.eye(3)
+            Ge = np.vstack([np.zeros((3, 3)), np.eye(3)])
+            Fv, Qv = van_loan(Ae, Ge, np.diag(m.noise_psd), T)
+            np.testing.assert_allclose(Fe, Fv, atol=1e-14)
+            np.testing.assert_allclose(Qe, Qv, rtol=1e-9, atol=1e-12 * np.abs(Qv).max())

@@ -20,6 +20,7 @@ series near ‖ω‖ = 0, so it is stable there. Euler forward: ``q⁺ = (I + T/
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 from numba import njit
@@ -231,6 +232,112 @@ def qdi_Bw(x: Array, u: Array, p: Array) -> Array:
     for i in range(3):
         B[4 + i, i] = 1.0
     return B
+
+
+# ------------------------------------------------------------ error-state attitude block
+# Right perturbation q = q̂ ⊗ Exp(δθ) with body rate ω (a state, ω̇ = w_α): the linearised
+# error dynamics δθ̇ = −[ω]× δθ + δω, δω̇ = w_α give over T, with φ = ωT, θ = |φ|:
+#   F_θθ = Exp(φ)ᵀ = I − a[φ]× + b[φ]×²,   F_θω = T J_r(φ) = T (I − b[φ]× + c[φ]×²),
+#   a = sin θ/θ, b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³,
+# Q_ωω = T Q_α, Q_θω = ∫₀ᵀ Γ Q_α dτ, Q_θθ = ∫₀ᵀ Γ Q_α Γᵀ dτ with Γ(τ) = τ J_r(ωτ) (6-point
+# Gauss–Legendre: exact to degree 11 in τ). Used by quaternion_double_integrated and rigid_body.
+
+_GL_X = (0.033765242898423975, 0.16939530676686776, 0.3806904069584015,
+         0.6193095930415985, 0.8306046932331322, 0.966234757101576)
+_GL_W = (0.08566224618958517, 0.1803807865240693, 0.23395696728634552,
+         0.23395696728634552, 0.1803807865240693, 0.08566224618958517)
+
+
+@njit(cache=True)
+def _abc(th2: float) -> tuple[float, float, float]:
+    """(sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³) from θ², series for small θ."""
+    if th2 < 1e-4:
+        return (1.0 - th2 / 6.0 * (1.0 - th2 / 20.0), 0.5 - th2 / 24.0 * (1.0 - th2 / 30.0),
+                1.0 / 6.0 - th2 / 120.0 * (1.0 - th2 / 42.0))
+    th = math.sqrt(th2)
+    s = math.sin(th)
+    return s / th, (1.0 - math.cos(th)) / th2, (th - s) / (th2 * th)
+
+
+@njit(cache=True)
+def _so3(p0: float, p1: float, p2: float, ca: float, cb: float,
+         scale: float) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """Row-major entries of ``scale (I + ca [φ]× + cb [φ]×²)``."""
+    q00, q11, q22 = -(p1 * p1 + p2 * p2), -(p0 * p0 + p2 * p2), -(p0 * p0 + p1 * p1)
+    q01, q02, q12 = p0 * p1, p0 * p2, p1 * p2
+    return (scale * (1.0 + cb * q00), scale * (-ca * p2 + cb * q01), scale * (ca * p1 + cb * q02),
+            scale * (ca * p2 + cb * q01), scale * (1.0 + cb * q11), scale * (-ca * p0 + cb * q12),
+            scale * (-ca * p1 + cb * q02), scale * (ca * p0 + cb * q12), scale * (1.0 + cb * q22))
+
+
+@njit(cache=True)
+def _so3_into(p0: float, p1: float, p2: float, ca: float, cb: float, out: Array, r: int,
+              c: int, scale: float) -> None:
+    """``out[r:r+3, c:c+3] = scale (I + ca [φ]× + cb [φ]×²)``."""
+    g = _so3(p0, p1, p2, ca, cb, scale)
+    for i in range(3):
+        for j in range(3):
+            out[r + i, c + j] = g[3 * i + j]
+
+
+@njit(cache=True)
+def att_Fe_into(w0: float, w1: float, w2: float, T: float, Fe: Array, o: int) -> None:
+    """Write ``F_θθ = Exp(ωT)ᵀ`` at (o, o) and ``F_θω = T J_r(ωT)`` at (o, o + 3) of Fe."""
+    p0, p1, p2 = w0 * T, w1 * T, w2 * T
+    a, b, c = _abc(p0 * p0 + p1 * p1 + p2 * p2)
+    _so3_into(p0, p1, p2, -a, b, Fe, o, o, 1.0)
+    _so3_into(p0, p1, p2, -b, c, Fe, o, o + 3, T)
+
+
+@njit(cache=True)
+def att_Qe_add(w0: float, w1: float, w2: float, T: float, qa0: float, qa1: float, qa2: float,
+               Qe: Array, o: int) -> None:
+    """Add the (δθ, δω) block of Q_e at offset o (Qe zero there before; Q_ωω included)."""
+    Qe[o + 3, o + 3] += T * qa0
+    Qe[o + 4, o + 4] += T * qa1
+    Qe[o + 5, o + 5] += T * qa2
+    for n in range(6):
+        tau = T * _GL_X[n]
+        wt = T * _GL_W[n]
+        p0, p1, p2 = w0 * tau, w1 * tau, w2 * tau
+        _, b, c = _abc(p0 * p0 + p1 * p1 + p2 * p2)
+        G = _so3(p0, p1, p2, -b, c, tau)  # Γ(τ) = τ J_r(ωτ), row-major
+        for i in range(3):
+            gi0, gi1, gi2 = G[3 * i] * qa0, G[3 * i + 1] * qa1, G[3 * i + 2] * qa2
+            Qe[o + i, o + 3] += wt * gi0
+            Qe[o + i, o + 4] += wt * gi1
+            Qe[o + i, o + 5] += wt * gi2
+            for j in range(i, 3):
+                Qe[o + i, o + j] += wt * (gi0 * G[3 * j] + gi1 * G[3 * j + 1]
+                                          + gi2 * G[3 * j + 2])
+    for i in range(3):
+        for j in range(i + 1, 3):
+            Qe[o + j, o + i] = Qe[o + i, o + j]
+        for j in range(3):
+            Qe[o + 3 + j, o + i] = Qe[o + i, o + 3 + j]
+
+
+@njit(cache=True)
+def qdi_jac_Fe_into(x: Array, u: Array, T: float, p: Array, Fe: Array) -> bool:
+    """Error-state transition (6×6: δθ, δω) in closed form; False unless the step is zoh."""
+    if p[0] != 0.0:
+        return False
+    for i in range(6):
+        for j in range(6):
+            Fe[i, j] = 0.0
+        Fe[i, i] = 1.0
+    att_Fe_into(x[4], x[5], x[6], T, Fe, 0)
+    return True
+
+
+@njit(cache=True)
+def qdi_Bw_Qe_into(x: Array, u: Array, T: float, p: Array, qw: Array, Qe: Array) -> bool:
+    """Error-state process noise (6×6) of the linearised error dynamics, exactly integrated."""
+    for i in range(6):
+        for j in range(6):
+            Qe[i, j] = 0.0
+    att_Qe_add(x[4], x[5], x[6], T, qw[0], qw[1], qw[2], Qe, 0)
+    return True
 
 
 @dataclasses.dataclass(frozen=True)

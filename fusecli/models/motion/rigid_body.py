@@ -20,6 +20,8 @@ from fusecli.models.motion.quaternion import (
     _DISC,
     NORM_CHOICES,
     _QuatNorm,
+    att_Fe_into,
+    att_Qe_add,
     qdi_A,
     qdi_a,
     qdi_f,
@@ -227,44 +229,8 @@ def rb_Bw_into(x: Array, u: Array, p: Array, B: Array) -> None:
 #   a = sin θ/θ, b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³,
 # and Q_e = ∫₀ᵀ Φ(τ) G Q_w Gᵀ Φ(τ)ᵀ dτ: per kinematic axis q_j [[T⁵/20, T⁴/8, T³/6],
 # [T⁴/8, T³/3, T²/2], [T³/6, T²/2, T]]; Q_ωω = T Q_α, Q_θω = ∫ Γ Q_α, Q_θθ = ∫ Γ Q_α Γᵀ with
-# Γ(τ) = τ J_r(ωτ) (6-point Gauss–Legendre, exact to degree 11 in τ); biases T q_b.
-
-_GL_X = (0.033765242898423975, 0.16939530676686776, 0.3806904069584015,
-         0.6193095930415985, 0.8306046932331322, 0.966234757101576)
-_GL_W = (0.08566224618958517, 0.1803807865240693, 0.23395696728634552,
-         0.23395696728634552, 0.1803807865240693, 0.08566224618958517)
-
-
-@njit(cache=True)
-def _abc(th2: float) -> tuple[float, float, float]:
-    """(sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³) from θ², series for small θ."""
-    if th2 < 1e-4:
-        return (1.0 - th2 / 6.0 * (1.0 - th2 / 20.0), 0.5 - th2 / 24.0 * (1.0 - th2 / 30.0),
-                1.0 / 6.0 - th2 / 120.0 * (1.0 - th2 / 42.0))
-    th = math.sqrt(th2)
-    s = math.sin(th)
-    return s / th, (1.0 - math.cos(th)) / th2, (th - s) / (th2 * th)
-
-
-@njit(cache=True)
-def _so3(p0: float, p1: float, p2: float, ca: float, cb: float,
-         scale: float) -> tuple[float, float, float, float, float, float, float, float, float]:
-    """Row-major entries of ``scale (I + ca [φ]× + cb [φ]×²)``."""
-    q00, q11, q22 = -(p1 * p1 + p2 * p2), -(p0 * p0 + p2 * p2), -(p0 * p0 + p1 * p1)
-    q01, q02, q12 = p0 * p1, p0 * p2, p1 * p2
-    return (scale * (1.0 + cb * q00), scale * (-ca * p2 + cb * q01), scale * (ca * p1 + cb * q02),
-            scale * (ca * p2 + cb * q01), scale * (1.0 + cb * q11), scale * (-ca * p0 + cb * q12),
-            scale * (-ca * p1 + cb * q02), scale * (ca * p0 + cb * q12), scale * (1.0 + cb * q22))
-
-
-@njit(cache=True)
-def _so3_into(p0: float, p1: float, p2: float, ca: float, cb: float, out: Array, r: int,
-              c: int, scale: float) -> None:
-    """``out[r:r+3, c:c+3] = scale (I + ca [φ]× + cb [φ]×²)``."""
-    g = _so3(p0, p1, p2, ca, cb, scale)
-    for i in range(3):
-        for j in range(3):
-            out[r + i, c + j] = g[3 * i + j]
+# Γ(τ) = τ J_r(ωτ) (6-point Gauss–Legendre, exact to degree 11 in τ); biases T q_b. The
+# attitude block is shared with quaternion_double_integrated (quaternion.att_Fe_into/Qe_add).
 
 
 @njit(cache=True)
@@ -274,10 +240,7 @@ def rb_jac_Fe_into(x: Array, u: Array, T: float, p: Array, Fe: Array) -> bool:
     if p[0] != 0.0:
         return False
     _eye_kinematic_into(Fe, T)
-    p0, p1, p2 = x[13] * T, x[14] * T, x[15] * T
-    a, b, c = _abc(p0 * p0 + p1 * p1 + p2 * p2)
-    _so3_into(p0, p1, p2, -a, b, Fe, 9, 9, 1.0)       # Exp(φ)ᵀ
-    _so3_into(p0, p1, p2, -b, c, Fe, 9, 12, T)        # T J_r(φ)
+    att_Fe_into(x[13], x[14], x[15], T, Fe, 9)
     return True
 
 
@@ -298,30 +261,9 @@ def rb_Bw_Qe_into(x: Array, u: Array, T: float, p: Array, qw: Array, Qe: Array) 
         Qe[i1, i1] = q * T3 / 3.0
         Qe[i1, i2] = Qe[i2, i1] = q * T2 / 2.0
         Qe[i2, i2] = q * T
-        Qe[12 + k, 12 + k] = T * qw[3 + k]
         Qe[15 + k, 15 + k] = T * qw[6 + k]
         Qe[18 + k, 18 + k] = T * qw[9 + k]
-    w0, w1, w2 = x[13], x[14], x[15]
-    qa0, qa1, qa2 = qw[3], qw[4], qw[5]
-    for n in range(6):
-        tau = T * _GL_X[n]
-        wt = T * _GL_W[n]
-        p0, p1, p2 = w0 * tau, w1 * tau, w2 * tau
-        _, b, c = _abc(p0 * p0 + p1 * p1 + p2 * p2)
-        G = _so3(p0, p1, p2, -b, c, tau)  # Γ(τ) = τ J_r(ωτ), row-major
-        for i in range(3):
-            gi0, gi1, gi2 = G[3 * i] * qa0, G[3 * i + 1] * qa1, G[3 * i + 2] * qa2
-            Qe[9 + i, 12] += wt * gi0
-            Qe[9 + i, 13] += wt * gi1
-            Qe[9 + i, 14] += wt * gi2
-            for j in range(i, 3):
-                Qe[9 + i, 9 + j] += wt * (gi0 * G[3 * j] + gi1 * G[3 * j + 1]
-                                          + gi2 * G[3 * j + 2])
-    for i in range(3):
-        for j in range(i + 1, 3):
-            Qe[9 + j, 9 + i] = Qe[9 + i, 9 + j]
-        for j in range(3):
-            Qe[12 + j, 9 + i] = Qe[9 + i, 12 + j]
+    att_Qe_add(x[13], x[14], x[15], T, qw[3], qw[4], qw[5], Qe, 9)
     return True
 
 
