@@ -326,3 +326,29 @@ def test_quaternion_double_integrated_error_state_kernels() -> None:
             Fv, Qv = van_loan(Ae, Ge, np.diag(m.noise_psd), T)
             np.testing.assert_allclose(Fe, Fv, atol=1e-14)
             np.testing.assert_allclose(Qe, Qv, rtol=1e-9, atol=1e-12 * np.abs(Qv).max())
+
+
+def test_quaternion_error_state_kernels() -> None:
+    """``quaternion`` (gyro as input): F_e = Exp(uT)ᵀ equals the mapped exact Jacobian; Q_e
+    equals the Van Loan integral of δθ̇ = −[u]× δθ + w."""
+    from fusecli.filters.manifold import jac_to_err
+    from fusecli.models.motion.quaternion import quat_Bw_Qe_into, quat_f, quat_jac, quat_jac_Fe_into
+    from fusecli.models.sampling import van_loan
+
+    m = create_model("quaternion", {"noise": [0.7, 0.2, 0.9]})
+    rng = np.random.default_rng(6)
+    for T in (0.005, 0.05, 0.3):
+        for om in (np.zeros(3), np.array([0.4, 0.1, -0.2]), np.array([-4.0, 2.0, 3.0])):
+            q = rng.standard_normal(4)
+            x = q / np.linalg.norm(q)
+            Fe, Qe = np.zeros((3, 3)), np.zeros((3, 3))
+            assert quat_jac_Fe_into(x, om, T, m.p, Fe) and quat_Bw_Qe_into(x, om, T, m.p,
+                                                                          m.noise_psd, Qe)
+            mapped = np.zeros((3, 3))
+            jac_to_err(quat_jac(x, om, T, m.p)[0], x, quat_f(x, om, np.zeros(3), T, m.p), 0,
+                       np.zeros((3, 4)), mapped)
+            np.testing.assert_allclose(Fe, mapped, atol=1e-14)
+            Ae = -np.array([[0, -om[2], om[1]], [om[2], 0, -om[0]], [-om[1], om[0], 0]])
+            Fv, Qv = van_loan(Ae, np.eye(3), np.diag(m.noise_psd), T)
+            np.testing.assert_allclose(Fe, Fv, atol=1e-14)
+            np.testing.assert_allclose(Qe, Qv, rtol=1e-9, atol=1e-12 * np.abs(Qv).max())

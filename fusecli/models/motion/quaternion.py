@@ -318,6 +318,42 @@ def att_Qe_add(w0: float, w1: float, w2: float, T: float, qa0: float, qa1: float
 
 
 @njit(cache=True)
+def quat_jac_Fe_into(x: Array, u: Array, T: float, p: Array, Fe: Array) -> bool:
+    """``quaternion``'s error-state transition ``Exp(uT)ᵀ`` (3×3: δθ̇ = −[u]× δθ + w);
+    False unless the step is zoh."""
+    if p[0] != 0.0:
+        return False
+    p0, p1, p2 = u[0] * T, u[1] * T, u[2] * T
+    a, b, _ = _abc(p0 * p0 + p1 * p1 + p2 * p2)
+    _so3_into(p0, p1, p2, -a, b, Fe, 0, 0, 1.0)
+    return True
+
+
+@njit(cache=True)
+def quat_Bw_Qe_into(x: Array, u: Array, T: float, p: Array, qw: Array, Qe: Array) -> bool:
+    """``quaternion``'s error-state noise ``∫₀ᵀ Exp(uτ)ᵀ Q_w Exp(uτ) dτ`` (6-point
+    Gauss–Legendre; the gyro noise w is a body-rate perturbation)."""
+    for i in range(3):
+        for j in range(3):
+            Qe[i, j] = 0.0
+    q0, q1, q2 = qw[0], qw[1], qw[2]
+    for n in range(6):
+        tau = T * _GL_X[n]
+        wt = T * _GL_W[n]
+        p0, p1, p2 = u[0] * tau, u[1] * tau, u[2] * tau
+        a, b, _ = _abc(p0 * p0 + p1 * p1 + p2 * p2)
+        G = _so3(p0, p1, p2, -a, b, 1.0)  # Φ(τ) = Exp(uτ)ᵀ, row-major
+        for i in range(3):
+            gi0, gi1, gi2 = G[3 * i] * q0, G[3 * i + 1] * q1, G[3 * i + 2] * q2
+            for j in range(i, 3):
+                Qe[i, j] += wt * (gi0 * G[3 * j] + gi1 * G[3 * j + 1] + gi2 * G[3 * j + 2])
+    for i in range(3):
+        for j in range(i + 1, 3):
+            Qe[j, i] = Qe[i, j]
+    return True
+
+
+@njit(cache=True)
 def qdi_jac_Fe_into(x: Array, u: Array, T: float, p: Array, Fe: Array) -> bool:
     """Error-state transition (6×6: δθ, δω) in closed form; False unless the step is zoh."""
     if p[0] != 0.0:
