@@ -276,13 +276,7 @@ def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn:
     normalize_quat(xn, qs)
     jac_to_err(F, x, xn, qs, Fne, Fe)
     cov_to_err(Qf, xn, qs, Fne, Ene, Qe)
-    if smooth:
-        matmul_into(Fe, Phi, Pn)
-        copy2(Phi, Pn)
-    sandwich_inplace(Fe, P, Qe, W, Pn, nz, cnt)
-    copy1(x, xn)
-    normalize_quat(x, qn)
-    return all_finite(x) and diag_ok(P)
+    return ekf_predict_err(x, P, xn, Fe, Qe, qs, qn, smooth, Phi, Pn, W, nz, cnt)
 
 
 @njit(cache=True)

@@ -62,7 +62,8 @@ def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array
     """Write output row o: state, covariance (full or diagonal), NEES if truth is present.
 
     err (n_e), L (n_e × n_e) and tmp (≥ n_e) are work arrays. (Not the whole work tuple: a
-    tuple argument is passed by value, ~25 array structs per call — 0.6 µs measured.)
+    tuple argument is passed by value, 25 array structs per call: ~0.45 µs per event
+    measured.)
     """
     ne = P.shape[0]
     for i in range(x.shape[0]):

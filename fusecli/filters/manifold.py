@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit
 
+from fusecli.filters.linalg import copy2
 from fusecli.models.rotation import _sinc_half
 
 Array = np.ndarray
@@ -173,9 +174,7 @@ def jac_to_err(F: Array, x: Array, xn: Array, qs: int, work: Array, out: Array) 
     """``out = E⁺(xn) F E(x)`` in one pass (work: ≥ 3 rows of ≥ n columns)."""
     n = F.shape[0]
     if qs < 0:
-        for i in range(n):
-            for j in range(n):
-                out[i, j] = F[i, j]
+        copy2(out, F)
         return
     G = work
     _eplus_rows(F, xn, qs, G)
@@ -192,9 +191,7 @@ def cov_to_err(Q: Array, xn: Array, qs: int, work: Array, work2: Array, out: Arr
     work2 unused, kept for the call signature)."""
     n = Q.shape[0]
     if qs < 0:
-        for i in range(n):
-            for j in range(n):
-                out[i, j] = Q[i, j]
+        copy2(out, Q)
         return
     w, qx, qy, qz = xn[qs], xn[qs + 1], xn[qs + 2], xn[qs + 3]
     G = work

@@ -230,16 +230,22 @@ def _phi0_imag(th: float) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def _ct_polar_position(px: float, py: float, v: float, h: float, om: float,
+                       T: float) -> tuple[float, float]:
+    """Exact position after T at w = 0: ``P + vT e^{ih} φ₀(iωT)`` in real arithmetic."""
+    a, b = _phi0_imag(om * T)
+    c = math.cos(h)
+    s = math.sin(h)
+    vt = v * T
+    return px + vt * (c * a - s * b), py + vt * (s * a + c * b)
+
+
+@njit(cache=True)
 def ct_polar_f_into(x: Array, u: Array, w: Array, T: float, p: Array, out: Array) -> None:
     """``out = ct_polar_f(x, u, w, T, p)`` without allocating (real arithmetic for w = 0)."""
     v, h, om = x[2], x[3], x[4]
     if w[0] == 0.0 and w[1] == 0.0:
-        a, b = _phi0_imag(om * T)
-        c = math.cos(h)
-        s = math.sin(h)
-        vt = v * T
-        out[0] = x[0] + vt * (c * a - s * b)
-        out[1] = x[1] + vt * (s * a + c * b)
+        out[0], out[1] = _ct_polar_position(x[0], x[1], v, h, om, T)
         out[2] = v
         out[3] = h + om * T
         out[4] = om
@@ -265,12 +271,7 @@ def ct_polar_f_rows_into(X: Array, u: Array, w: Array, T: float, p: Array,
         return
     for i in range(X.shape[0]):
         v, h, om = X[i, 2], X[i, 3], X[i, 4]
-        a, b = _phi0_imag(om * T)
-        c = math.cos(h)
-        s = math.sin(h)
-        vt = v * T
-        out[i, 0] = X[i, 0] + vt * (c * a - s * b)
-        out[i, 1] = X[i, 1] + vt * (s * a + c * b)
+        out[i, 0], out[i, 1] = _ct_polar_position(X[i, 0], X[i, 1], v, h, om, T)
         out[i, 2] = v
         out[i, 3] = h + om * T
         out[i, 4] = om
