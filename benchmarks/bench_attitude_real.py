@@ -69,7 +69,7 @@ def load(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 def fuse_runs(path: Path, overrides: list[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """fuse 9-D and 6-D, smoothed and online: {label: (t_ns, q)}."""
     from fusecli.config import load_config
-    from fusecli.run import run
+    from fusecli.pipeline import run
 
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for dim, cfg_name in (("9D", "ahrs.yaml"), ("6D", "imu.yaml")):

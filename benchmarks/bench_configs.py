@@ -48,7 +48,7 @@ def run_case(config: str, seed: int, duration: float, work: Path) -> dict[str, f
     from fusecli.config import load_config
     from fusecli.evaluate import enu_frame_shift, score
     from fusecli.io.table import read_table
-    from fusecli.run import run, write_outputs
+    from fusecli.pipeline import run, write_outputs
 
     scenario, align, rate = CASES[config]
     log = work / f"{scenario}_{seed}.csv"

@@ -53,7 +53,7 @@ def main() -> None:
     ap.add_argument("--config", default=str(REPO / "configs" / "ahrs.yaml"))
     ap.add_argument("--set", action="append", default=[], help="Passed to fuse run --set.")
     ap.add_argument("--estimate-only", action="store_true",
-                    help="Also measure fusecli.run.run alone (no output files).")
+                    help="Also measure fusecli.pipeline.run alone (no output files).")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or Path(tmp)
@@ -82,7 +82,7 @@ def main() -> None:
               + f", peak RSS {peak_mb:.0f} MB"
               + (f" (target ≤ {target} MB)" if target else ""))
         if args.estimate_only:
-            src = ("from fusecli.config import load_config; from fusecli.run import run; "
+            src = ("from fusecli.config import load_config; from fusecli.pipeline import run; "
                    f"r = run(load_config({args.config!r}, {args.set!r}), [{str(log)!r}]); "
                    "print(r.report['timings'])")
             wall_e, peak_e, _ = measured([sys.executable, "-c", src])

@@ -27,7 +27,7 @@ def outage_errors(fraction: float = 0.6, smoother: str = "none") -> dict[str, fl
     from fusecli.io import read_log
     from fusecli.io.csv_writer import write_canonical_csv
     from fusecli.models.sensors.gnss import LocalENU
-    from fusecli.run import run
+    from fusecli.pipeline import run
 
     log = read_log([DATA], REPO / "configs" / "inputs" / "audi_odometry.yaml")
     gnss = log["gnss"]

@@ -85,7 +85,7 @@ def _run_and_write(cfg: Config, logs: tuple[str, ...], output: str, calibration:
                    mapping: str | None, no_rerun: bool, say: Callable[[str], None],
                    inputs: list[str | None]) -> None:
     """The job of ``fuse run`` once the arguments are checked."""
-    from fusecli.run import run, write_outputs
+    from fusecli.pipeline import run, write_outputs
 
     result = run(cfg, list(logs), calibration=calibration, mapping=mapping, say=say)
     for w in result.warnings:  # warnings are never silenced (-q hides progress only)
@@ -94,7 +94,7 @@ def _run_and_write(cfg: Config, logs: tuple[str, ...], output: str, calibration:
         from fusecli.io.trajectory import write_trajectory_csv
 
         if cfg.output.frame == "NED":
-            from fusecli.run import to_ned
+            from fusecli.pipeline import to_ned
 
             result = to_ned(result)
         write_trajectory_csv(result, "-")

@@ -1,6 +1,6 @@
 """``fuse run`` outputs: all files of a run or none, a manifest naming the run, no stale files.
 
-The estimation is replaced by a small fixed result (``fusecli.run.run`` patched), so these
+The estimation is replaced by a small fixed result (``fusecli.pipeline.run`` patched), so these
 tests exercise the real CLI, Staging and writers in well under a second each.
 """
 
@@ -34,7 +34,7 @@ def _result(n: int = 40, offset: float = 0.0) -> RunResult:
 @pytest.fixture
 def fake_run(monkeypatch):
     """Patch the estimation: each call returns a slightly different fixed result."""
-    import fusecli.run
+    import fusecli.pipeline
 
     calls = []
 
@@ -42,7 +42,7 @@ def fake_run(monkeypatch):
         calls.append(logs)
         return _result(offset=0.01 * len(calls))
 
-    monkeypatch.setattr(fusecli.run, "run", run)
+    monkeypatch.setattr(fusecli.pipeline, "run", run)
     return calls
 
 
@@ -231,12 +231,12 @@ def test_writer_failure_mid_run_keeps_previous_outputs(tmp_path, log, fake_run, 
     out = tmp_path / "out"
     assert _fuse_run(log, out).code == 0
     before = _snapshot(out)
-    import fusecli.run
+    import fusecli.pipeline
 
     def broken_tum(result, path):
         Path(path).write_text("half")
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-    monkeypatch.setattr(fusecli.run, "write_tum", broken_tum)
+    monkeypatch.setattr(fusecli.pipeline, "write_tum", broken_tum)
     r = _fuse_run(log, out)
     assert r.code == 2 and "No space left on device" in r.err, r.err
     assert str(out / "trajectory.tum") in r.err and ".part" not in r.err, r.err

@@ -299,8 +299,8 @@ _BASE_OVERRIDES = {"filter.ukf.": ["filter.type=ukf"], "filter.pf.": ["filter.ty
                    "filter.memory_budget": ["filter.smoother=rts"]}
 _RUN_SECTIONS = ("calibration", "model", "sensors.<name>", "filter", "output")
 #: where a run writes each output key's effect (checked by reading that consumer's source)
-_OUTPUT_CONSUMERS = ("fusecli/run.py", "fusecli/cli/run_cmd.py", "fusecli/engines/attitude.py",
-                     "fusecli/engines/generic.py")
+_OUTPUT_CONSUMERS = ("fusecli/pipeline.py", "fusecli/cli/run_cmd.py",
+                     "fusecli/engines/attitude.py", "fusecli/engines/generic.py")
 
 
 def _run_keys() -> list[str]:
@@ -325,7 +325,7 @@ def test_every_key_has_an_effect_or_is_refused(key, monkeypatch):
         assert "\n" not in str(err)
         return  # refused
     if key.startswith("calibration."):
-        from fusecli.run import load_calibration_for
+        from fusecli.pipeline import load_calibration_for
 
         cfg = load_config("c.yaml", overrides, text=base)
         try:

@@ -1,0 +1,304 @@
+"""The pipeline behind ``fuse run``: read → calibrate → estimate (filter, smoother) → result.
+
+``run(cfg, logs)`` returns a RunResult; ``write_outputs(result, cfg, outdir)`` writes
+trajectory.csv, trajectory.tum, report.json and recording.rrd. The estimator is chosen by
+``model.name``: an engine of ``fusecli.engines`` (``attitude``) or a registry model run by the
+generic filters.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from fusecli.config import Config
+from fusecli.engines import get_engine
+from fusecli.errors import ConfigError
+from fusecli.io import read_log
+from fusecli.io.staging import MANIFEST, Staging
+from fusecli.io.trajectory import write_trajectory_csv, write_tum
+from fusecli.log import SensorLog
+from fusecli.results import RunResult
+
+Say = Callable[[str], None]
+
+
+def _quiet(_msg: str) -> None:
+    return None
+
+
+def load_calibration_for(cfg: Config, log: SensorLog, calibration: str | IO[str] | None,
+                         say: Say) -> Any:
+    """The calibration to apply: --calibration, else calibration.file, else auto, else none."""
+    from fusecli.calibration.result import load_calibration
+
+    source = calibration if calibration is not None else cfg.calibration.get("file")
+    if source is not None:
+        if isinstance(source, str) and source != "-" and not Path(source).is_absolute() and (
+                calibration is None and cfg.source not in ("<config>", "-")):
+            candidate = Path(cfg.source).parent / source
+            source = str(candidate) if candidate.exists() else source
+        if source == "-":
+            import sys
+
+            source = sys.stdin
+        calib = load_calibration(source)
+        say("calibration: loaded")
+        return calib
+    inline = {k: v for k, v in cfg.calibration.items() if k in ("gyr", "acc", "mag", "wheels")}
+    if inline:
+        from fusecli.calibration.result import from_dict
+
+        say("calibration: inline values of the config")
+        return from_dict({"fuse_calibration": 1, **inline}, f"{cfg.source}: calibration")
+    if cfg.calibration.get("auto"):
+        from fusecli.calibration.pipeline import calibrate_log
+
+        say("calibration: auto (stand-still and ellipsoid fits on this log)")
+        return calibrate_log(log, None, progress=say)
+    return None
+
+
+def detect_rests(log: SensorLog) -> Any:
+    """Stand-still detection on gyro/acc (for the report and the Rerun view); None if n/a."""
+    if "gyr" not in log and "acc" not in log:
+        return None
+    from fusecli.calibration.standstill import detect_standstill
+    from fusecli.errors import FuseError
+
+    gyr = (log["gyr"].t_ns, log["gyr"].values) if "gyr" in log else None
+    acc = (log["acc"].t_ns, log["acc"].values) if "acc" in log else None
+    try:
+        res = detect_standstill(gyr, acc)
+    except FuseError:
+        return None
+    if "wheels" in log:
+        from fusecli.calibration.standstill import restrict_to_still_wheels
+
+        res = restrict_to_still_wheels(res, log["wheels"].t_ns, log["wheels"].values)
+    return res
+
+
+def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = None,
+        mapping: str | None = None, say: Say = _quiet) -> RunResult:
+    """Run the configured pipeline on the logs and return its result."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    log = read_log(logs, mapping if mapping is not None else cfg.input)
+    timings["read_s"] = time.perf_counter() - t0
+    say(f"read {', '.join(f'{k} {len(s)}' for k, s in log.items())} "
+        f"({timings['read_s']:.1f} s)")
+    t1 = time.perf_counter()
+    calib = load_calibration_for(cfg, log, calibration, say)
+    if calib is not None:
+        from fusecli.calibration.result import apply_calibration
+
+        cal_log = apply_calibration(log, calib)
+    else:
+        cal_log = log
+    rests = detect_rests(cal_log)
+    timings["calibration_s"] = time.perf_counter() - t1
+    cfg = _present_sensors(cfg, cal_log, log)
+    t2 = time.perf_counter()
+    engine = get_engine(cfg.model_name)
+    say(f"estimating: {cfg.model_name} with {cfg.filter.type}"
+        + (" + RTS smoother" if cfg.filter.smoother == "rts" else ""))
+    result = engine(cfg, cal_log)
+    timings["estimation_s"] = time.perf_counter() - t2
+    say(f"estimated {result.n} samples ({timings['estimation_s']:.1f} s)")
+    result.raw, result.calibrated = log, cal_log if calib is not None else None
+    if rests is not None:
+        result.rests = [(int(a), int(b)) for a, b in rests.intervals_ns]
+        result.standstill_stat = (rests.t_ns, rests.statistic, float(np.median(rests.threshold)))
+    result.warnings.extend(log.warnings)
+    reference = compare_with_reference(result, log)
+    if reference is not None:
+        result.truth["ori"] = (log["ori"].t_ns, log["ori"].values)
+    result.report.update({
+        "reference_orientation": reference,
+        "config": cfg.source,
+        "logs": list(logs),
+        "model": cfg.model_name,
+        "filter": {"type": cfg.filter.type, "smoother": cfg.filter.smoother},
+        "samples": result.n,
+        "calibration": None if calib is None else _calibration_summary(calib),
+        "rest_intervals_s": [[a * 1e-9, b * 1e-9] for a, b in result.rests],
+        "sensors": {k: v.summary() for k, v in result.sensors.items()},
+        "timings": timings,
+    })
+    return result
+
+
+def _present_sensors(cfg: Config, cal_log: SensorLog, log: SensorLog) -> Config:
+    """Drop measurement sensors whose stream the log lacks (with a warning); inputs must exist."""
+    import dataclasses
+
+    keep = {}
+    for name, sc in cfg.sensors.items():
+        if sc.stream in cal_log:
+            keep[name] = sc
+        elif sc.role == "input":
+            raise ConfigError(f"input {name!r} reads stream {sc.stream!r}, which the log does "
+                              f"not have (streams: {', '.join(cal_log)})", where=sc.where)
+        else:
+            log.warnings.append(f"sensor {name!r}: the log has no stream {sc.stream!r}; "
+                                "running without it")
+    # the sensors beyond the inertial ones (wheels, GNSS, ranges …): without any of them the
+    # run is dead reckoning on the IMU alone, not what the config is for
+    measured = [n for n, sc in cfg.sensors.items()
+                if sc.role != "input" and sc.stream not in ("acc", "gyr", "mag", "ori")]
+    if measured and not any(n in keep for n in measured):
+        raise ConfigError(
+            f"none of the config's measurement sensors ({', '.join(measured)}) is in the log "
+            f"(they read {', '.join(sorted({cfg.sensors[n].stream for n in measured}))}); "
+            f"streams in the log: {', '.join(cal_log) or 'none'}", where="sensors",
+            hint="pass the log this config is for, or map its columns to those streams")
+    return dataclasses.replace(cfg, sensors=keep) if len(keep) != len(cfg.sensors) else cfg
+
+
+def compare_with_reference(result: RunResult, log: SensorLog) -> dict[str, Any] | None:
+    """RMS attitude difference to the log's own orientation stream ``ori`` (a device's estimate,
+    a loose reference, not truth), or None when there is none."""
+    if result.quaternion is None or "ori" not in log or len(log["ori"]) < 2:
+        return None
+    from fusecli.evaluate import score
+
+    ori = log["ori"]
+    s = score(result.t_ns, result.quaternion, None, ori.t_ns, ori.values, None)
+    out: dict[str, Any] = {
+        "stream": "ori", "samples": s.samples, "rms_total_deg": s.attitude_total_deg,
+        "rms_heading_deg": s.attitude_heading_deg,
+        "rms_inclination_deg": s.attitude_inclination_deg,
+        "note": "difference to the device's own estimate, not an error against truth"}
+    if result.filtered_x is not None and result.state_names[:4] == ("qw", "qx", "qy", "qz"):
+        # the smoothed estimate above; the online (forward-filter) one beside it
+        o = score(result.t_ns, result.filtered_x[:, :4], None, ori.t_ns, ori.values, None)
+        out["online"] = {"rms_total_deg": o.attitude_total_deg,
+                         "rms_heading_deg": o.attitude_heading_deg,
+                         "rms_inclination_deg": o.attitude_inclination_deg}
+    return out
+
+
+def _calibration_summary(calib: Any) -> dict[str, Any]:
+    from fusecli.calibration.result import to_dict
+
+    return to_dict(calib)
+
+
+#: rotation taking ENU coordinates to NED: (e, n, u) → (n, e, −d)
+_ENU_TO_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+#: the same rotation as a quaternion (w x y z): 180° about (1, 1, 0)/√2
+_Q_ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
+
+
+def to_ned(result: RunResult) -> RunResult:
+    """The result with world-frame positions and attitudes expressed in NED instead of ENU.
+
+    Positions p_ned = C p_enu; body-to-world attitudes q_ned = q_c ⊗ q_enu (the body frame
+    stays the sensor's); the corresponding state columns and their std are rewritten.
+    """
+    import dataclasses
+
+    from fusecli.evaluate import quat_multiply
+
+    x, std = result.x.copy(), result.std.copy()
+    names = result.state_names
+    pos = None if result.position is None else result.position @ _ENU_TO_NED.T
+    quat = None
+    if result.quaternion is not None:
+        quat = quat_multiply(np.tile(_Q_ENU_TO_NED, (result.n, 1)), result.quaternion)
+    for cols in (("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y")):
+        if all(c in names for c in cols):
+            idx = [names.index(c) for c in cols]
+            if len(idx) == 3:
+                x[:, idx] = x[:, idx] @ _ENU_TO_NED.T
+                std[:, idx] = np.abs(std[:, idx] @ _ENU_TO_NED.T)
+            else:
+                x[:, idx] = x[:, idx[::-1]]
+                std[:, idx] = std[:, idx[::-1]]
+            break
+    q_cols = ("qw", "qx", "qy", "qz")
+    if quat is not None and all(c in names for c in q_cols):
+        x[:, [names.index(c) for c in q_cols]] = quat
+    result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat)
+    result.report["frame"] = "NED"
+    return result
+
+
+def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
+                  rerun: bool = True, say: Say = _quiet, inputs: Iterable[str | Path] = (),
+                  command: str | None = None) -> dict[str, str]:
+    """Write the run's files into outdir, all or nothing (staged, then committed together).
+
+    The folder's ``manifest.json`` names the run (``report.json``'s ``run``) of every file;
+    files of an earlier run that this one does not write are removed; ``inputs`` are never
+    replaced or removed.
+    """
+    from fusecli.io.outputs import input_files
+
+    out = Path(outdir)
+    if cfg.output.frame == "NED":
+        result = to_ned(result)
+    written: dict[str, str] = {}
+    t0 = time.perf_counter()
+    with Staging(out, inputs=input_files(inputs), command=command) as stage, \
+            ThreadPoolExecutor(max_workers=1) as pool:
+        # text files are formatted by a compiled kernel that releases the GIL: write them in
+        # a thread while the recording is logged (two cores: ~the time of the slower one)
+        def text_files() -> None:
+            if cfg.output.csv:
+                write_trajectory_csv(result, stage.path("trajectory.csv"))
+            if has_pose:
+                write_tum(result, stage.path("trajectory.tum"))
+
+        has_pose = cfg.output.tum and (result.quaternion is not None
+                                       or result.position is not None)
+        for name in ("trajectory.csv",) * cfg.output.csv + ("trajectory.tum",) * has_pose:
+            stage.path(name)  # create the staged names before the thread uses them
+        text = pool.submit(text_files)
+        if rerun and cfg.output.rerun:
+            from fusecli.io.rerun_writer import write_recording
+
+            if write_recording(result, stage.path("recording.rrd"), title=cfg.source,
+                               max_rate_hz=cfg.output.rerun_rate):
+                written["recording"] = str(out / "recording.rrd")
+            else:
+                stage.discard("recording.rrd")
+                result.warnings.append("RERUN=off is set: no recording.rrd written")
+        text.result()
+        if cfg.output.csv:
+            written["trajectory"] = str(out / "trajectory.csv")
+        if has_pose:
+            written["tum"] = str(out / "trajectory.tum")
+        result.report["timings"]["write_s"] = time.perf_counter() - t0
+        result.report["run"] = stage.run_id
+        result.report["warnings"] = list(result.warnings)
+        result.report["outputs"] = dict(written)
+        stage.path("report.json").write_text(json.dumps(_jsonable(result.report), indent=2))
+        written["report"] = str(out / "report.json")
+    written["manifest"] = str(out / MANIFEST)
+    if stage.removed:
+        say(f"removed the earlier run's {', '.join(stage.removed)} (not written by this run)")
+    for name, path in written.items():
+        say(f"wrote {name}: {path}")
+    return written
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
