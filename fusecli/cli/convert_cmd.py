@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -11,6 +12,10 @@ from fusecli.errors import ConfigError
 from fusecli.io import read_log
 from fusecli.io.csv_writer import write_canonical_csv
 from fusecli.io.outputs import check_output_arg, refuse_inputs
+from fusecli.log import SensorLog
+
+if TYPE_CHECKING:
+    from fusecli.calibration.result import Calibration
 
 
 @click.command("convert")
@@ -19,7 +24,12 @@ from fusecli.io.outputs import check_output_arg, refuse_inputs
 @FORMAT
 @click.option("-o", "--output", required=True, metavar="OUT",
               help="Output file: .csv (canonical CSV), .mcap (ROS 2 MCAP), or - for CSV on stdout.")
-def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output: str) -> None:
+@click.option("--calibration", "-c", "calibration", default=None, metavar="CALIB.yaml",
+              help="Apply a calibration from `fuse calibrate` (every part: gyro/acc offset, "
+                   "sensitivity, misalignment, bias track; magnetometer hard/soft iron and "
+                   "its nonlinear section; wheel radii) before writing; - reads it from stdin.")
+def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output: str,
+            calibration: str | None = None) -> None:
     """Convert a log to canonical CSV (SI units, one wide file) or to ROS 2 MCAP.
 
     The output is written to a temporary file and renamed when complete. Reader warnings
@@ -31,16 +41,27 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
       fuse convert ../shared/data/xio_fusion/sensor_data.csv -i configs/inputs/xio_fusion.yaml \\
           -o xio.mcap
       fuse convert log.mcap -o - | head
+      fuse calibrate log.csv -o - | fuse convert log.csv --calibration - -o calibrated.csv
     """
     check_output_arg(output)
     suffix = Path(output).suffix.lower()
     if output != "-" and suffix not in (".csv", ".mcap"):
         raise ConfigError(f"cannot tell the output format from {output!r}",
                           where="--output", hint="use a .csv or .mcap file name, or -")
-    refuse_inputs([output], [*logs, mapping])
+    refuse_inputs([output], [*logs, mapping, calibration])
+    if calibration == "-" and "-" in logs:
+        raise ConfigError("stdin cannot carry both the log and the calibration",
+                          where="fuse convert", hint="stdin carries one file: name the other")
+    calib = None
+    if calibration is not None:  # read first: a bad calibration fails before a long read
+        from fusecli.calibration.result import load_calibration
+
+        calib = load_calibration(calibration)
     log = read_log(list(logs), mapping, fmt)
     for w in log.warnings:
         click.echo(f"fuse: warning: {w}", err=True)
+    if calib is not None:
+        log = _calibrated(log, calib)
     if output == "-" or suffix == ".csv":
         write_canonical_csv(log, output)
     elif suffix == ".mcap":
@@ -51,3 +72,17 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
         counts = [f"{k} {len(s)}" for k, s in log.items()]
         more = f", and {len(counts) - 12} more streams" if len(counts) > 12 else ""
         click.echo(f"fuse: wrote {output} ({', '.join(counts[:12])}{more})", err=True)
+
+
+def _calibrated(log: SensorLog, calib: Calibration) -> SensorLog:
+    """The log with the calibration applied, as ``fuse run --calibration`` applies it."""
+    from fusecli.calibration.result import apply_calibration
+
+    out = apply_calibration(log, calib)
+    done = out.meta.get("calibrated") or []
+    if done:
+        click.echo(f"fuse: calibrated {', '.join(done)}", err=True)
+    else:
+        click.echo("fuse: warning: the calibration has no section for any stream of the log "
+                   f"(streams: {', '.join(log)}); written uncalibrated", err=True)
+    return out
