@@ -13,7 +13,7 @@ import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 
@@ -33,11 +33,13 @@ def _quiet(_msg: str) -> None:
     return None
 
 
-def load_calibration_for(cfg: Config, log: SensorLog, calibration: str | IO[str] | None,
-                         say: Say) -> Any:
+def load_calibration_for(cfg: Config, log: SensorLog, calibration: Any, say: Say) -> Any:
     """The calibration to apply: --calibration, else calibration.file, else auto, else none."""
-    from fusecli.calibration.result import load_calibration
+    from fusecli.calibration.result import Calibration, load_calibration
 
+    if isinstance(calibration, Calibration):  # the Python API passes a fitted one
+        say("calibration: given")
+        return calibration
     source = calibration if calibration is not None else cfg.calibration.get("file")
     if source is not None:
         if isinstance(source, str) and source != "-" and not Path(source).is_absolute() and (
@@ -85,12 +87,15 @@ def detect_rests(log: SensorLog) -> Any:
     return res
 
 
-def run(cfg: Config, logs: list[str], *, calibration: str | IO[str] | None = None,
-        mapping: str | None = None, say: Say = _quiet) -> RunResult:
-    """Run the configured pipeline on the logs and return its result."""
+def run(cfg: Config, logs: list[str] | SensorLog, *, calibration: Any = None,
+        mapping: Any = None, say: Say = _quiet) -> RunResult:
+    """Run the configured pipeline on the logs (paths, or a SensorLog read already)."""
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    log = read_log(logs, mapping if mapping is not None else cfg.input)
+    if isinstance(logs, SensorLog):
+        log, logs = logs, list(logs.sources)
+    else:
+        log = read_log(logs, mapping if mapping is not None else cfg.input)
     timings["read_s"] = time.perf_counter() - t0
     say(f"read {', '.join(f'{k} {len(s)}' for k, s in log.items())} "
         f"({timings['read_s']:.1f} s)")

@@ -84,23 +84,17 @@ def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str
 def _run_and_write(cfg: Config, logs: tuple[str, ...], output: str, calibration: str | None,
                    mapping: str | None, no_rerun: bool, say: Callable[[str], None],
                    inputs: list[str | None]) -> None:
-    """The job of ``fuse run`` once the arguments are checked."""
-    from fusecli.pipeline import run, write_outputs
+    """The job of ``fuse run`` once the arguments are checked (``fusecli.api.run``)."""
+    from fusecli.api import run
 
-    result = run(cfg, list(logs), calibration=calibration, mapping=mapping, say=say)
+    result = run(cfg, list(logs), calibration=calibration, mapping=mapping, progress=say)
+    result.inputs = [i for i in inputs if i is not None]
     for w in result.warnings:  # warnings are never silenced (-q hides progress only)
         click.echo(f"fuse: warning: {w}", err=True)
     if output == "-":
-        from fusecli.io.trajectory import write_trajectory_csv
-
-        if cfg.output.frame == "NED":
-            from fusecli.pipeline import to_ned
-
-            result = to_ned(result)
-        write_trajectory_csv(result, "-")
+        result.write_csv("-")
         return
     from fusecli.cli import invocation
 
     command = " ".join(["fuse", *(shlex.quote(a) for a in invocation())])
-    write_outputs(result, cfg, output, rerun=not no_rerun, say=say,
-                  inputs=[i for i in inputs if i is not None], command=command)
+    result.write(output, rerun=not no_rerun, say=say, command=command)
