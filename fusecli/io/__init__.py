@@ -3,8 +3,11 @@
 ``read_log(paths, mapping)`` is the one entry point: it picks the reader from the mapping's
 ``format`` (``auto`` by default: by file content and extension) and merges the streams of all
 given files into one SensorLog. ``-`` reads stdin (any of the formats); pipes and process
-substitutions are read once into a buffer (``fusecli.io.sniff``). A ROS 2 bag folder stands for
-its .mcap files; compressed, binary and sqlite-bag inputs are refused with what to do.
+substitutions are read once into a buffer (``fusecli.io.sniff``). A ROS 2 bag folder in mcap
+storage stands for its .mcap files (read by the MCAP reader); sqlite3 bag folders, bare .db3
+files and ROS 1 .bag files are read through rosbags (``fusecli.io.bag_reader``), with the
+MCAP reader's defaults and mapping syntax; compressed and other binary inputs are refused with
+what to do.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from fusecli.io.sfapp import looks_like_sfapp, read_sfapp
 from fusecli.io.sniff import (
     MCAP_MAGIC,
     Source,
-    bag_folder_files,
+    bag_folder,
     check_binary,
     open_source,
 )
@@ -74,7 +77,7 @@ def read_log(
                          hint="stdin carries one log; name the other files")
     paths = _expand_bags(paths)
     sources = _Sources(stdin)
-    all_mcap = all(_is_mcap(p, sources) for p in paths)
+    all_mcap = all(_is_mcap(p, sources) or _bag(p, sources) is not None for p in paths)
     if section is not None and (fmt == "csv" or (fmt == "auto" and not all_mcap
                                                  and _has_csv_streams(section))):
         return _not_empty(_read_mapped(paths, section, sources), paths)
@@ -109,12 +112,49 @@ class _Sources:
 
 
 def _expand_bags(paths: list[str | Path]) -> list[str | Path]:
-    """ROS 2 bag folders (metadata.yaml) stand for their .mcap files; sqlite bags are refused."""
+    """ROS 2 bag folders in mcap storage stand for their .mcap files (others stay folders)."""
     out: list[str | Path] = []
     for p in paths:
-        files = bag_folder_files(Path(p)) if str(p) != "-" and Path(p).is_dir() else None
-        out.extend(files if files is not None else [p])
+        bag = bag_folder(Path(p)) if str(p) != "-" and Path(p).is_dir() else None
+        mcaps = [f for f in bag[1] if f.suffix == ".mcap"] if bag is not None else []
+        out.extend(mcaps if bag is not None and bag[0] == "mcap" and mcaps else [p])
     return out
+
+
+def _bag(path: str | Path, sources: _Sources) -> str | None:
+    """``ros1``/``ros2`` when the input is a bag rosbags reads (folder, .db3, .bag), else None."""
+    from fusecli.io.bag_reader import bag_kind
+
+    p = Path(path)
+    if str(path) != "-" and p.is_dir():
+        return bag_kind(p)
+    if str(path) != "-" and not p.exists():
+        return None
+    src = sources.get(path)
+    if src.path is None and src.head.startswith(b"SQLite format 3\x00"):
+        return "ros2"  # a stream: its tables are looked at once it is in a file
+    return bag_kind(Path(src.name), src.head)
+
+
+def _read_bag(path: str | Path, src: Source | None, section: YDict | None) -> SensorLog:
+    """Read a bag; one given as a stream (stdin, a pipe) goes through a temporary file."""
+    from fusecli.io.bag_reader import read_bag
+
+    if src is None or src.path is not None:
+        return read_bag(Path(path), section)
+    import tempfile
+
+    kind = _bag_suffix(src)
+    with tempfile.TemporaryDirectory(prefix="fuse-bag-") as tmp:
+        f = Path(tmp) / f"stdin{kind}"
+        f.write_bytes(src.read_all())
+        return read_bag(f, section, name=src.name)
+
+
+def _bag_suffix(src: Source) -> str:
+    from fusecli.io.bag_reader import ROS1_MAGIC
+
+    return ".bag" if src.head.startswith(ROS1_MAGIC) else ".db3"
 
 
 def _has_csv_streams(section: YDict) -> bool:
@@ -147,9 +187,12 @@ def _read_mapped(paths: list[str | Path], section: YDict, sources: _Sources) -> 
 def _read_one(path: str | Path, fmt: str, section: YDict | None, sources: _Sources
               ) -> SensorLog:
     p = Path(path)
+    if fmt in ("auto", "mcap") and _bag(path, sources) is not None:
+        return _read_bag(path, None if p.is_dir() else sources.get(path), section)
     if str(path) != "-" and p.is_dir():
-        raise InputError("is a folder; a mapping with 'files:' entries is needed to read it",
-                         where=str(p), hint="see configs/inputs/mag_sphere.yaml")
+        raise InputError("is a folder, not a ROS bag (no metadata.yaml); a mapping with "
+                         "'files:' entries is needed to read it", where=str(p),
+                         hint="see configs/inputs/mag_sphere.yaml")
     src = sources.get(path)
     if fmt == "mcap" or (fmt == "auto" and _is_mcap(path, sources)):
         from fusecli.io.mcap_reader import read_mcap
@@ -168,12 +211,37 @@ def _read_one(path: str | Path, fmt: str, section: YDict | None, sources: _Sourc
     header = _peek_header(head)
     if is_canonical_header(header):
         return read_canonical_csv(body, src.name)
+    no_time = _missing_time_column(header)
+    if no_time is not None:
+        raise InputError(no_time, where=src.name,
+                         hint="a canonical log starts with a time column 't' (seconds) or 't_ns' "
+                              "(integer nanoseconds); add it, or describe the layout in a "
+                              "mapping file (see configs/inputs/) and pass --input MAPPING.yaml")
     raise InputError(
         "unknown log layout",
         where=src.name,
         hint=f"columns found: {shown_names(header, 12)}; describe them in a mapping file (see "
              "configs/inputs/) and pass it with --input MAPPING.yaml",
     )
+
+
+_SENSOR_PREFIXES = ("acc_", "gyr_", "mag_", "wheel_", "gnss_", "ori_")
+
+
+def _missing_time_column(header: list[str]) -> str | None:
+    """What is wrong with a sensor-column header that is not canonical only for its time
+    column (missing, or not first), else None."""
+    from fusecli.io.units import split_unit_suffix
+
+    bases = [split_unit_suffix(n)[0] for n in header]
+    if not any(b.startswith(_SENSOR_PREFIXES) or b == "speed" for b in bases):
+        return None
+    for name, base in zip(header, bases, strict=True):
+        if base in ("t", "t_ns"):
+            return (f"the time column {name!r} must be the first column (it is column "
+                    f"{header.index(name) + 1} of {len(header)})")
+    return (f"no time column: the columns are sensor columns ({shown_names(header, 12)}) "
+            "without a 't' or 't_ns' column")
 
 
 def _is_mcap(path: str | Path, sources: _Sources) -> bool:

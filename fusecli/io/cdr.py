@@ -8,6 +8,10 @@ words (string lengths, sequence counts) that decided those offsets. Two messages
 whose length words are equal have the same layout, which lets the reader decode whole batches
 with numpy views. ``encode`` serialises one message from nested dicts (used by the writer to
 build a template that is then filled column-wise).
+
+ROS 1 messages (packed, no alignment, strings without a terminating NUL, no encapsulation header)
+are walked the same way once ``ROS1_HEADER`` (a made-up encapsulation kind, ``ROS1_KIND``) is put
+in front of each: the bag reader does that, so one decoder serves MCAP, rosbag2 and ROS 1 bags.
 """
 
 from __future__ import annotations
@@ -40,6 +44,12 @@ _BUILTINS = {
 }
 _TIME_FIELDS = [("int32", "sec"), ("uint32", "nanosec")]
 _FIELD_RE = re.compile(r"^([\w/]+)(<=\d+)?(\[(<=)?(\d*)\])?\s+(\w+)(\s+.*)?$")
+
+
+#: encapsulation kind fuse gives ROS 1 payloads (not a CDR kind): packed fields, little-endian
+ROS1_KIND = 0xF1
+#: the 4 bytes put in front of a ROS 1 payload so that it walks like a CDR message
+ROS1_HEADER = bytes((0, ROS1_KIND, 0, 0))
 
 
 class CdrError(ValueError):
@@ -176,13 +186,16 @@ class _Walker:
         self.data = data
         self.defs = defs
         kind = data[1]
+        self.ros1 = kind == ROS1_KIND
         if kind in (0, 1):
             self.maxalign = 8
         elif kind in (6, 7):
             self.maxalign = 4
+        elif self.ros1:
+            self.maxalign = 1
         else:
             raise CdrError(f"unsupported CDR encapsulation 0x{kind:02x}")
-        self.little = bool(kind & 1)
+        self.little = bool(kind & 1)  # ROS1_KIND is odd: little-endian
         self.u32 = struct.Struct("<I" if self.little else ">I")
         self.layout = Layout(little=self.little, kind=kind)
 
@@ -203,7 +216,8 @@ class _Walker:
         n, pos = self.length(pos)
         if pos + n > len(self.data):
             raise CdrError(f"string {path} runs past the end of the message")
-        self.layout.leaves[path] = Leaf(pos, "str", max(n - 1, 0), False)
+        # CDR counts the terminating NUL, ROS 1 does not
+        self.layout.leaves[path] = Leaf(pos, "str", n if self.ros1 else max(n - 1, 0), False)
         return pos + n
 
     def prim(self, pos: int, kind: str, path: str, count: int, is_array: bool) -> int:

@@ -14,6 +14,8 @@ import math
 import re
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from fusecli.errors import ConfigError
 from fusecli.log import STREAM_DEFAULTS
 
@@ -62,6 +64,23 @@ class StreamPlan:
     scale: float = 1.0
     filters: list[Filter] = field(default_factory=list)
     joint_names: bool = False  # wheels from JointState: one column per joint name seen first
+    #: the mapping's ``axes:`` remap ([y, -x, z]) and where it stands (None: as read)
+    axes: object = None
+    axes_key: str = ""
+    _axes: tuple[tuple[int, float], ...] | None = None
+
+    def remap(self, values: np.ndarray) -> np.ndarray:
+        """The values with the ``axes:`` remap applied (unchanged without one).
+
+        Resolved against the final component names on first use (a message-valued field and
+        JointState names are expanded only once the schema or the first message is known).
+        """
+        if self.axes is None:
+            return values
+        if self._axes is None:
+            self._axes = parse_axes(self.axes, self.components, self.axes_key)
+        idx = [i for i, _ in self._axes]
+        return values[:, idx] * np.array([s for _, s in self._axes])
 
 
 def _cols(*paths: str) -> list[Column]:
@@ -135,7 +154,7 @@ UNITS: dict[str, tuple[str, float]] = {
 }
 _BASE_UNIT = {"magnetic": "uT", "accel": "m/s^2", "angvel": "rad/s", "speed": "m/s",
               "angle": "rad", "length": "m", "none": "1"}
-_STREAM_KEYS = {"topic", "fields", "unit", "components"}
+_STREAM_KEYS = {"topic", "fields", "unit", "components", "axes"}
 
 
 def component_name(col: Column) -> str:
@@ -216,7 +235,24 @@ def plan_from_mapping(name: str, spec: object, msgtype: str, key: str) -> Stream
     if unit and unit not in ("mixed",):
         scale, out_unit = convert(str(unit), name, f"{key}.unit")
     return StreamPlan(name, str(spec["topic"]), list(cols), list(comps), out_unit, scale,
-                      list(filters), joints)
+                      list(filters), joints, spec.get("axes"), f"{key}.axes")
+
+
+def parse_axes(axes: object, comps: list[str], key: str) -> tuple[tuple[int, float], ...]:
+    """``axes: [y, -x, z]`` → ((index, sign), …) over the stream's components (as in CSV)."""
+    if not isinstance(axes, list) or len(axes) != len(comps):
+        raise ConfigError(f"'axes' must list {len(comps)} entries like [y, -x, z] (the "
+                          f"components are {', '.join(comps) or 'not known yet'})", where=key,
+                          hint="name each output axis by an input component, '-' to flip it")
+    out = []
+    for spec in axes:
+        s = str(spec).strip()
+        src = s.lstrip("+-")
+        if src not in comps:
+            raise ConfigError(f"'axes' entry {spec!r} is not one of {', '.join(comps)}",
+                              where=key, hint="e.g. axes: [y, -x, z]")
+        out.append((comps.index(src), -1.0 if s.startswith("-") else 1.0))
+    return tuple(out)
 
 
 def default_plans(msgtype: str, topic: str, taken: set[str]) -> list[StreamPlan]:

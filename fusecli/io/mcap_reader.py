@@ -152,7 +152,8 @@ class _Reader:
         self.topics.setdefault(ch.topic, msgtype or "(no schema)")
         enc = ch.message_encoding
         defs = None
-        if enc == "cdr" and schema is not None and schema.encoding in ("ros2msg", ""):
+        # "ros1": packed ROS 1 payloads from a .bag, walked as CDR (fusecli.io.bag_reader)
+        if enc in ("cdr", "ros1") and schema is not None and schema.encoding in ("ros2msg", ""):
             try:
                 defs = parse_msgdef(msgtype, schema.data.decode("utf-8", "replace"))
             except CdrError as e:
@@ -284,6 +285,7 @@ class _Reader:
             t, v = t[keep], v[keep]
         if p.scale != 1.0:
             v = v * p.scale
+        v = p.remap(v)
         a.t.append(np.asarray(t, np.int64))
         a.v.append(v)
 

@@ -63,7 +63,8 @@ def _read_stream(fh: Any, name: str) -> tuple[bytes, bytes]:
         n += len(b)
     head = b"".join(chunks)
     problem = binary_problem(head)
-    if problem is not None:  # /dev/zero, /dev/urandom, a gzip pipe: do not read on
+    # /dev/zero, /dev/urandom, a gzip pipe: do not read on (bags are read: fusecli.io.bag_reader)
+    if problem is not None and not head.startswith(BAG_MAGICS):
         raise InputError(problem, where=name)
     rest = fh.read() if len(head) == HEAD_BYTES else b""
     return head, head + rest if rest else head
@@ -107,6 +108,9 @@ def open_source(path: str | Path, *, stdin: Any = None) -> Source:
 
 # --------------------------------------------------------------------------- binary inputs
 
+#: leading bytes of the bags fuse reads through rosbags (ROS 1 .bag, rosbag2 sqlite3 .db3)
+BAG_MAGICS = (b"#ROSBAG V2.0", b"SQLite format 3\x00")
+
 _CONVERT = ("convert it with `rosbags-convert` (rosbags-convert --src BAG --dst OUT "
             "--dst-storage mcap, then pass OUT) or pass the .mcap")
 _ROS2_BAG = "a ROS 2 bag (sqlite): " + _CONVERT
@@ -120,9 +124,8 @@ _MAGIC: list[tuple[bytes, str]] = [
     (b"\xfd7zXZ\x00", "looks like xz-compressed data: decompress it first (unxz -k FILE)"),
     (b"BZh", "looks like bzip2-compressed data: decompress it first (bunzip2 -k FILE)"),
     (b"PK\x03\x04", "looks like a zip archive: unpack it first and pass the log inside"),
-    (b"#ROSBAG V2.0", "a ROS 1 bag: convert it to ROS 2 MCAP with `rosbags-convert` "
-                      "(rosbags-convert --src FILE.bag --dst OUT --dst-storage mcap) and pass "
-                      "OUT"),
+    (b"#ROSBAG V2.0", "a ROS 1 bag, read only with input format auto or mcap (not as a "
+                      "text table): drop the mapping's format: key"),
     (b"SQLite format 3\x00", "an SQLite database, not a log; if it is a ROS 2 bag (.db3), "
                              + _CONVERT),
     (b"PAR1", "looks like a Parquet file: export it as CSV"),

@@ -214,9 +214,10 @@ BINARY = {
     "gzip": "looks like gzip-compressed data: decompress it first",
     "zstd": "looks like zstd-compressed data: decompress it first",
     "xz": "xz-compressed", "bzip2": "bzip2-compressed", "zip": "zip archive",
-    "ros1": "a ROS 1 bag: convert it to ROS 2 MCAP with `rosbags-convert`",
-    "ros2-db3": "a ROS 2 bag (sqlite): convert it with `rosbags-convert`",
-    "ros2-folder": "is a ROS 2 bag folder (storage sqlite3); convert it with `rosbags-convert`",
+    # bags are read now (fusecli.io.bag_reader): these hold only a std_msgs/Int8 topic
+    "ros1": "no topic fuse understands (topics: /x (std_msgs/msg/Int8))",
+    "ros2-db3": "no topic fuse understands (topics: /x (std_msgs/msg/Int8))",
+    "ros2-folder": "no topic fuse understands (topics: /x (std_msgs/msg/Int8))",
     "utf16": "UTF-16 text: save it as UTF-8",
     "random-262k": "binary data, not a text log",
     "nul-in-text": "binary data, not a text log",
@@ -247,8 +248,7 @@ def test_binary_on_stdin_is_named_too(tmp_path, kind):
     p = _binary_case(tmp_path, kind)
     r = run_cli(["inspect", "-"], stdin=p.read_bytes())
     assert r.code == 2
-    needle = BINARY[kind] if kind != "ros2-db3" else "if it is a ROS 2 bag (.db3), convert"
-    _bounded_one_line(r.err, needle)
+    _bounded_one_line(r.err, BINARY[kind])
 
 
 @pytest.mark.parametrize("device", ["/dev/zero", "/dev/urandom"])
