@@ -151,6 +151,14 @@ class _Builder:
                 raise ConfigError("a key must be a plain name, not a list or mapping",
                                   where=self.at(key_node))
             key = self._scalar(key_node)
+            if key is None or isinstance(key, bool | float):
+                shown = f"{key_node.value!r}" if key_node.value else "an empty key"
+                raise ConfigError(
+                    f"key {shown} in {path or 'the document'} reads as "
+                    f"{'null' if key is None else repr(key).lower()}, not a name",
+                    where=self.at(key_node),
+                    hint="write the sensor/key name (quote it, e.g. 'on':, if it is meant "
+                         "literally)")
             if key in out:
                 raise ConfigError(f"key {_child_path(path, key)!r} appears twice",
                                   where=self.at(key_node))
@@ -207,6 +215,13 @@ def decode_yaml_bytes(data: bytes, source: str) -> str:
         if data.startswith(magic):
             raise ConfigError(f"is {what}, not a YAML text file", where=source,
                               hint="pass the YAML config/mapping/calibration file")
+    utf16 = _utf16(data)
+    if utf16 is not None:
+        try:
+            return data.decode(utf16).lstrip("\ufeff")
+        except UnicodeDecodeError:
+            raise ConfigError("looks like UTF-16 text but does not decode as such",
+                              where=source, hint="save the file as UTF-8") from None
     if b"\x00" in data[:MAX_BYTES]:
         raise ConfigError("is a binary file (NUL bytes), not a YAML text file", where=source,
                           hint="pass the YAML config/mapping/calibration file")
@@ -216,6 +231,21 @@ def decode_yaml_bytes(data: bytes, source: str) -> str:
         line = data[: err.start].count(b"\n") + 1
         raise ConfigError(f"is not UTF-8 text (byte 0x{data[err.start]:02x} at line {line})",
                           where=source, hint="save the file as UTF-8") from None
+
+
+def _utf16(data: bytes) -> str | None:
+    """The codec of UTF-16 text (with a byte-order mark, or mostly-ASCII text with nearly every
+    other byte NUL, as Windows editors save "Unicode"), else None."""
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        return "utf-16"
+    sample = data[:4096]
+    if len(sample) >= 4:
+        even, odd = sample[0::2], sample[1::2]
+        if odd.count(0) >= 0.8 * len(odd) and even.count(0) <= 0.05 * len(even):
+            return "utf-16-le"
+        if even.count(0) >= 0.8 * len(even) and odd.count(0) <= 0.05 * len(odd):
+            return "utf-16-be"
+    return None
 
 
 def load_yaml(path: str | Path) -> Any:

@@ -24,10 +24,15 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
                                                 np.ndarray | None, dict[str, np.ndarray]]:
     """As ``load_trajectory``, plus all columns of a CSV (empty for TUM); ``-`` reads stdin
     (a TUM file when its first data line is eight numbers, else a CSV)."""
-    from fusecli.io.table import read_table
+    from fusecli.io.sniff import binary_problem
+    from fusecli.io.table import HEAD_BYTES, read_head, read_table
 
     if path == "-":
         data = sys.stdin.buffer.read()
+        problem = binary_problem(data[:HEAD_BYTES])
+        if problem is not None or data[:5] == b"\x89MCAP":
+            raise InputError(problem or "an MCAP file, not a trajectory", where="<stdin>",
+                             hint="pass a trajectory.csv / .tum written by fuse run")
         if _looks_like_tum(data):
             from fusecli.io.trajectory import read_tum
 
@@ -37,6 +42,11 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
         source = "<stdin>"
     else:
         p = Path(path)
+        head = read_head(p, HEAD_BYTES)
+        problem = binary_problem(head)
+        if problem is not None or head[:5] == b"\x89MCAP":
+            raise InputError(problem or "an MCAP file, not a trajectory", where=str(p),
+                             hint="pass a trajectory.csv / .tum written by fuse run")
         if p.suffix.lower() in (".tum", ".txt"):
             from fusecli.io.trajectory import read_tum
 
@@ -69,6 +79,31 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
     pos = group(("x", "y", "z"), ("px", "py", "pz"), ("pos_x", "pos_y", "pos_z"),
                 ("px", "py"), ("x", "y"), ("pos_x", "pos_y"))
     return t, q, pos, cols
+
+
+#: NED ↔ ENU: (east, north, up) = (n_E, n_N, −n_D); the same matrix maps both ways
+NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+def declared_frame(path: str) -> str | None:
+    """The world frame ("ENU"/"NED") a fuse output declares in the report.json beside it."""
+    if path == "-":
+        return None
+    report = Path(path).with_name("report.json")
+    try:
+        frame = json.loads(report.read_text()).get("frame")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return frame.upper() if isinstance(frame, str) and frame.upper() in ("ENU", "NED") else None
+
+
+def to_other_frame(q: np.ndarray | None, pos: np.ndarray | None
+                   ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Body-to-world quaternions and positions turned from NED into ENU (or back)."""
+    from fusecli.evaluate import rotate_world
+
+    return (None if q is None else rotate_world(NED_ENU, q),
+            None if pos is None else pos @ NED_ENU.T)
 
 
 def _looks_like_tum(data: bytes) -> bool:
@@ -122,9 +157,15 @@ def _what(q: np.ndarray | None, pos: np.ndarray | None) -> str:
 @click.option("--heading-only", is_flag=True,
               help="Score a 3-D attitude against a planar truth's heading (or a planar "
                    "trajectory against a 3-D truth) on heading (yaw) alone; refused otherwise.")
+@click.option("--truth-frame", type=click.Choice(["ENU", "NED"], case_sensitive=False),
+              default=None,
+              help="World frame of the truth [default: its report.json's, else ENU, as fuse's "
+                   "simulated truths and TUM/evo files]. A trajectory whose report.json says "
+                   "another frame is turned into the truth's before scoring.")
 @click.option("--json", "as_json", is_flag=True, help="Print the scores as JSON.")
 def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: bool,
-            align_heading: bool, heading_only: bool, as_json: bool) -> None:
+            align_heading: bool, heading_only: bool, truth_frame: str | None,
+            as_json: bool) -> None:
     """Score TRAJECTORY (trajectory.csv or .tum) against TRUTH (a truth CSV or TUM file).
 
     Either may be - (stdin). Both must overlap in time and share something to compare
@@ -205,6 +246,16 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
                    "both have orientations or headings", err=True)
     if q is not None:
         q = unit_quaternions(t, q, "trajectory", src_t)
+    est_frame, ref_frame = declared_frame(trajectory), declared_frame(truth)
+    ref_frame_said = (truth_frame.upper() if truth_frame else None) or ref_frame
+    if est_frame is not None and est_frame != (ref_frame_said or "ENU"):
+        q, pos = to_other_frame(q, pos)
+        click.echo(f"fuse: note: the trajectory is in {est_frame} (its report.json), the truth "
+                   f"in {ref_frame_said or 'ENU'} ("
+                   + ("--truth-frame" if truth_frame else "its report.json" if ref_frame
+                      else "assumed; pass --truth-frame NED if it is not")
+                   + f"): the trajectory was turned into {ref_frame_said or 'ENU'} before "
+                     "scoring", err=True)
     if pos is not None and not np.isfinite(pos).all():
         i = int(np.argmin(np.isfinite(pos).all(axis=1)))
         raise InputError(f"the trajectory's position at t = {t[i] * 1e-9:.6g} s (row {i + 1}) "
@@ -247,6 +298,13 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
                      align_heading=align_heading, heading_only=heading_only)
     out = s.as_dict()
     out["over"] = "moving samples" if moving is not None else "all samples"
+    if s.attitude_inclination_deg is not None and s.attitude_inclination_deg > 120.0:
+        said = (f"the trajectory declares {est_frame or 'no frame'}, the truth "
+                f"{ref_frame_said or 'no frame (ENU assumed)'}")
+        click.echo(f"fuse: warning: inclination RMS {s.attitude_inclination_deg:.1f}°: the "
+                   "two files' world frames likely differ (z up vs z down: ENU vs NED) or one "
+                   f"is world-to-body; {said} — pass --truth-frame, or check the conventions "
+                   "(body-to-world, w x y z)", err=True)
     if as_json:
         click.echo(json.dumps(finite_json(out), indent=2, allow_nan=False))
         return

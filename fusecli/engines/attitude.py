@@ -193,12 +193,30 @@ def output_indices(t_ns: np.ndarray, rate: float | None) -> np.ndarray | slice:
     return np.flatnonzero(np.concatenate(([True], np.diff(tick) > 0)))
 
 
+def _three_axis(log: SensorLog, stream: str, sensor: str) -> Any:
+    """The log's stream for a 3-axis sensor; an InputError naming what it has otherwise."""
+    from fusecli.errors import InputError
+
+    s = log[stream]
+    if tuple(s.components) == ("x", "y", "z"):
+        return s
+    others = [n for n, _ in log.items() if n != stream]
+    near = difflib.get_close_matches(stream, others, n=1, cutoff=0.5)
+    hint = (f"the log also has a stream {near[0]!r} (columns {near[0]}_…): a misspelt "
+            "header? " if near else "")
+    raise InputError(
+        f"sensor {sensor!r} needs a 3-axis stream (x, y, z); stream {stream!r} of the log has "
+        f"components {', '.join(s.components)}", where=", ".join(log.sources) or None,
+        hint=hint + f"give it 3 columns ({stream}_x, {stream}_y, {stream}_z, or in a mapping "
+                    f"input.streams.{stream}.columns: [X, Y, Z])")
+
+
 def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     """Run the attitude EKF (and smoother) on a calibrated log; return a RunResult."""
     p = attitude_params(cfg, log)
-    gyr = log[cfg.sensors["gyr"].stream]
-    acc = log[cfg.sensors["acc"].stream]
-    mag = log[cfg.sensors["mag"].stream] if p.use_mag else None
+    gyr = _three_axis(log, cfg.sensors["gyr"].stream, "gyr")
+    acc = _three_axis(log, cfg.sensors["acc"].stream, "acc")
+    mag = _three_axis(log, cfg.sensors["mag"].stream, "mag") if p.use_mag else None
     smooth = cfg.filter.smoother == "rts"
     res = run_attitude(gyr.t_ns, gyr.values, acc.t_ns, acc.values,
                        None if mag is None else mag.t_ns, None if mag is None else mag.values,

@@ -119,6 +119,8 @@ def read_canonical_csv(data: bytes | Path, source: str) -> SensorLog:
                          "suffixes)", where=source)
     original = {split[c][0]: c for c in table.names}
     time_col = table.names[0]
+    if bases[0] == "t" and len(bases) > 1 and bases[1] == "t_ns":
+        time_col = table.names[1]  # fuse's trajectory.csv of epoch stamps: t_ns is exact
     t_base, t_unit = split[time_col]
     if t_base == "t_ns":
         factor = 1.0
@@ -287,6 +289,12 @@ def read_mapped_csv(data: bytes | Path, source: str, entry: YDict, defaults: YDi
     except InputError as err:
         if "not found" in err.message:
             err.message += f" (named in the mapping at {opt_where('streams')})"
+            numeric = [c for c in needed if c.lstrip("-").isdigit()]
+            if header is not None and numeric:
+                err.hint = (f"the file has a header (header: {header}), so columns are named "
+                            f"by their header text, not by index ({numeric[0]!r}); "
+                            "set header: null to address them by index — "
+                            + (err.hint or ""))
             err.args = (err.one_line(),)
         raise
     log = SensorLog(sources=[source])
@@ -326,12 +334,23 @@ def _stream_columns(name: str, node: YDict, header: int | None) -> tuple[list[st
     if isinstance(cols, list | dict) and not cols:
         raise ConfigError(f"stream {name!r}: 'columns' is empty", where=where(node, "columns"),
                           hint="name the stream's columns, e.g. columns: [ax, ay, az]")
+    at = where(node, "columns")
     if isinstance(cols, dict):
         comps = [str(k) for k in cols]
-        names = [_column_name(v, header, where(node, "columns")) for v in cols.values()]
+        names = [_column_name(v, header, at) for v in cols.values()]
+        if name in _VECTOR_KINDS and not set(comps) <= {"x", "y", "z"}:
+            raise ConfigError(f"stream {name!r}: components {comps} are not axes x, y, z",
+                              where=at, hint=f"e.g. columns: {{x: {name}_x, y: {name}_y, "
+                                             f"z: {name}_z}}")
     elif isinstance(cols, list):
-        names = [_column_name(v, header, where(node, "columns")) for v in cols]
+        names = [_column_name(v, header, at) for v in cols]
         default = STREAM_DEFAULTS.get(name, (None, None))[1]
+        if name in _VECTOR_KINDS and len(names) != 3:
+            raise ConfigError(
+                f"stream {name!r} is a 3-axis sensor, but its 'columns' list has "
+                f"{len(names)} entr{'y' if len(names) == 1 else 'ies'} ({', '.join(names)})",
+                where=at, hint="list the x, y, z columns, or name the axes you have: "
+                               f"columns: {_axes_example(names)}")
         if default is not None and len(default) >= len(names):
             comps = list(default[: len(names)])
         elif len(names) == 1:
@@ -339,9 +358,26 @@ def _stream_columns(name: str, node: YDict, header: int | None) -> tuple[list[st
         else:
             comps = [f"c{i}" for i in range(len(names))]
     else:
-        names = [_column_name(cols, header, where(node, "columns"))]
+        names = [_column_name(cols, header, at)]
         comps = ["v"]
+        if name in _VECTOR_KINDS:
+            raise ConfigError(f"stream {name!r} is a 3-axis sensor, but 'columns' names one "
+                              f"column ({names[0]})", where=at,
+                              hint="list the x, y, z columns, or name the axes you have: "
+                                   f"columns: {_axes_example(names)}")
+    repeated = sorted({c for c in names if names.count(c) > 1})
+    if repeated:
+        which = [comp for comp, c in zip(comps, names, strict=True) if c == repeated[0]]
+        raise ConfigError(f"stream {name!r} reads column {repeated[0]!r} for components "
+                          f"{', '.join(which)}", where=at,
+                          hint="each component needs its own column")
     return comps, names
+
+
+def _axes_example(names: list[str]) -> str:
+    """``{z: a}`` / ``{x: a, y: b}``: the dict form naming the axes of fewer than 3 columns."""
+    axes = ["z"] if len(names) == 1 else ["x", "y", "z"]
+    return "{" + ", ".join(f"{a}: {c}" for a, c in zip(axes, names, strict=False)) + "}"
 
 
 def _stream_factors(name: str, node: YDict, k: int, cols: list[str] | None = None,

@@ -155,7 +155,7 @@ def read_table(
     convert_opts = pacsv.ConvertOptions(
         column_types=types,
         include_columns=[p for p, n in rename.items() if n in wanted],
-        null_values=[""],
+        null_values=_NULLS,
         strings_can_be_null=True,
         quoted_strings_can_be_null=True,
         decimal_point=decimal,
@@ -191,6 +191,9 @@ def peek_names(data: bytes | Path, source: str, *, comment: str | None = "#") ->
     head = head[offset:]
     return _header_names(head, sniff_delimiter(head), 0)
 
+
+#: cells read as "no value": empty, or only blanks (``1, , 2`` of a file padded after commas)
+_NULLS = ["", " ", "  ", "   ", "    ", "\t", " \t"]
 
 _NUMPY_TYPES = {pa.float64(): np.float64, pa.int64(): np.int64}
 
@@ -356,6 +359,8 @@ def _locate_error(data: bytes, source: str, delim: str, header: int | None, want
             if cell == "":
                 continue
             try:
+                if not cell.isascii():  # Python's float() reads '１.５', arrow does not
+                    raise ValueError(cell)
                 int(cell) if name in int_columns else float(
                     cell.replace(",", ".") if decimal == "," else cell)
             except ValueError:
@@ -364,9 +369,36 @@ def _locate_error(data: bytes, source: str, delim: str, header: int | None, want
                     hint = f"{name!r} holds whole numbers (integer nanoseconds)"
                 elif _COMMA_NUMBER.match(cell):
                     hint = "decimal commas need a ';' or tab delimiter (or export with '.')"
+                elif not cell.isascii():
+                    hint = ("it holds non-ASCII characters (full-width digits, a unicode "
+                            "minus …): write plain ASCII numbers")
                 return InputError(
                     f"column {printable(name, 40)!r}: {printable(cell, 40)!r} is not a number",
                     where=f"{source}:{lineno}",
                     hint=hint,
                 )
-    return InputError(f"cannot parse the table ({arrow_msg.splitlines()[0]})", where=source)
+    return _arrow_error(text, start, lines_skipped, source, delim, names, arrow_msg)
+
+
+_ARROW_CELL = re.compile(r"column #(\d+):.*?invalid value '(.*)'")
+
+
+def _arrow_error(text: list[str], start: int, lines_skipped: int, source: str, delim: str,
+                 names: list[str], arrow_msg: str) -> InputError:
+    """An InputError for a parse failure the slow pass did not pin down: the column, the value
+    and (when found) the line that pyarrow's message names."""
+    first = arrow_msg.splitlines()[0] if arrow_msg else "unknown error"
+    m = _ARROW_CELL.search(first)
+    if m is None:
+        return InputError(f"cannot parse the table ({printable(first, 200)})", where=source,
+                          hint="check the delimiter, the header and that cells are numbers")
+    col, value = int(m.group(1)), m.group(2)
+    name = names[col] if col < len(names) else f"#{col + 1}"
+    where = source
+    for offset, raw in enumerate(text[start:]):
+        cells = _split(raw, delim)
+        if col < len(cells) and cells[col].strip() == value.strip():
+            where = f"{source}:{lines_skipped + start + offset + 1}"
+            break
+    return InputError(f"column {printable(name, 40)!r}: {printable(value, 40)!r} is not a number",
+                      where=where, hint="fix or remove that row")
