@@ -132,6 +132,8 @@ def run(cfg: Config, logs: list[str] | SensorLog, *, calibration: Any = None,
         "model": cfg.model_name,
         "filter": {"type": cfg.filter.type, "smoother": cfg.filter.smoother},
         "samples": result.n,
+        "time_span_s": [int(result.t_ns[0]) * 1e-9, int(result.t_ns[-1]) * 1e-9] if result.n
+        else None,
         "calibration": None if calib is None else _calibration_summary(calib),
         "rest_intervals_s": [[a * 1e-9, b * 1e-9] for a, b in result.rests],
         "sensors": {k: v.summary() for k, v in result.sensors.items()},

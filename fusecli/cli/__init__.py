@@ -23,6 +23,7 @@ from fusecli.errors import FuseError
 #: command name → (module, one-line help shown by ``fuse --help``)
 COMMANDS: dict[str, tuple[str, str]] = {
     "run": ("fusecli.cli.run_cmd", "Run a YAML-configured filter (and smoother) over a log."),
+    "batch": ("fusecli.cli.batch_cmd", "Run a config over many logs in parallel (Dask)."),
     "calibrate": ("fusecli.cli.calibrate_cmd", "Calibrate sensors from a log; write YAML."),
     "inspect": ("fusecli.cli.inspect_cmd", "Summarise the streams of a log: rates, gaps, units."),
     "convert": ("fusecli.cli.convert_cmd", "Convert a log to canonical CSV or ROS 2 MCAP."),

@@ -1,0 +1,422 @@
+"""``fuse batch``: one ``fuse run`` per log on a Dask cluster, plus a summary of all of them.
+
+``plan_jobs`` expands the log arguments (globs, ``**`` recursive), names one output folder per
+log from its path relative to the logs' common folder, and marks the logs whose outputs are
+complete and newer than their inputs (skipped unless forced). ``run_job`` is the task a worker
+runs: ``fusecli.api.run`` then ``Result.write`` — exactly what ``fuse run`` does — and returns a
+summary row; it never raises (a bad log fails alone, its row says why). ``run_batch`` submits
+the jobs to a ``dask.distributed`` client and collects the rows as they finish;
+``write_summary`` writes ``summary.csv`` and ``summary.json``.
+
+Dask is imported only by ``run_batch``'s caller (``fusecli.cli.batch_cmd``) and by
+``run_batch`` itself, so the rest of fuse does not need it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import glob
+import io
+import json
+import os
+import shlex
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fusecli.errors import FuseError, InputError
+
+#: a file named like this beside a log is its ground truth (scored as ``fuse evaluate``)
+TRUTH_SUFFIX = ".truth.csv"
+_GLOB_CHARS = set("*?[")
+
+
+@dataclass
+class Job:
+    """One log of a batch: where it is, where its outputs go, the equivalent ``fuse run``."""
+
+    log: str
+    outdir: str
+    config: str
+    overrides: tuple[str, ...] = ()
+    mapping: str | None = None
+    calibration: str | None = None
+    rerun: bool = True
+    truth: str | None = None
+    up_to_date: bool = False
+
+    @property
+    def command(self) -> str:
+        """The ``fuse run`` command writing the same files (recorded in the manifest)."""
+        args = ["fuse", "run", self.config, self.log, "-o", self.outdir]
+        for o in self.overrides:
+            args += ["--set", o]
+        if self.mapping:
+            args += ["-i", self.mapping]
+        if self.calibration:
+            args += ["-c", self.calibration]
+        if not self.rerun:
+            args.append("--no-rerun")
+        return " ".join(shlex.quote(a) for a in args)
+
+    @property
+    def inputs(self) -> list[str]:
+        """The files the run reads (never replaced by its outputs; their age decides skips)."""
+        return [p for p in (self.config, self.log, self.mapping, self.calibration) if p]
+
+
+# ----------------------------------------------------------------------------- planning
+
+
+def expand_logs(patterns: Sequence[str]) -> tuple[list[str], list[str]]:
+    """The logs named by the arguments (globs expanded, ``**`` recursive), and notes.
+
+    A glob never picks up ``*.truth.csv`` files (the truth beside a log, not a log); a glob
+    matching nothing is a note, a plain path that does not exist is kept (its row fails).
+    """
+    logs: list[str] = []
+    notes: list[str] = []
+    seen: set[str] = set()
+    for pat in patterns:
+        if _GLOB_CHARS & set(pat):
+            found = sorted(p for p in glob.glob(pat, recursive=True)
+                           if not p.endswith(TRUTH_SUFFIX) and not _is_output_file(p))
+            if not found:
+                notes.append(f"{pat!r} matched no file")
+        else:
+            found = [pat]
+        for p in found:
+            key = os.path.abspath(p)
+            if key not in seen:
+                seen.add(key)
+                logs.append(p)
+    return logs, notes
+
+
+def _is_output_file(path: str) -> bool:
+    """A file a run wrote (a glob over a folder holding earlier outputs must not take them)."""
+    return Path(path).name in ("trajectory.csv", "summary.csv")
+
+
+def output_names(logs: Sequence[str]) -> list[str]:
+    """One relative folder name per log: its path below the logs' common folder, no suffix.
+
+    ``a/x.csv`` and ``b/x.csv`` → ``a/x``, ``b/x``; ``x.csv`` and ``x.mcap`` side by side
+    keep their suffixes (``x.csv``, ``x.mcap``) so no two logs share a folder.
+    """
+    if not logs:
+        return []
+    absolute = [os.path.abspath(p) for p in logs]
+    root = os.path.commonpath([os.path.dirname(p) for p in absolute])
+    rel = [os.path.relpath(p, root) for p in absolute]
+    stems = [_strip_suffix(r) for r in rel]
+    names = [s if stems.count(s) == 1 else r for s, r in zip(stems, rel, strict=True)]
+    # a folder name equal to another log's relative path (x vs x.csv) cannot happen: the
+    # suffix-less one is unique by construction; still, refuse duplicates loudly
+    if len(set(names)) != len(names):
+        dup = next(n for n in names if names.count(n) > 1)
+        raise InputError(f"two logs would write into the same folder {dup!r}",
+                         hint="rename one of them")
+    return names
+
+
+def _strip_suffix(rel: str) -> str:
+    p = Path(rel)
+    return str(p.with_suffix("")) if p.suffix and p.stem else rel
+
+
+def truth_beside(log: str) -> str | None:
+    """``x.truth.csv`` beside ``x.csv`` (or beside a bag folder ``x/``), if there is one."""
+    p = Path(log)
+    stem = p.name if p.is_dir() else p.stem
+    cand = p.with_name(stem + TRUTH_SUFFIX)
+    return str(cand) if cand.is_file() and cand != p else None
+
+
+def is_up_to_date(job: Job) -> bool:
+    """True when the job's folder holds a complete run of the same command, newer than its
+    inputs: every file of the manifest present with its size, report.json among them."""
+    from fusecli.io.staging import MANIFEST, read_manifest
+
+    out = Path(job.outdir)
+    doc = read_manifest(out)
+    if doc is None or "report.json" not in doc["files"] or doc.get("command") != job.command:
+        return False
+    try:
+        for name, info in doc["files"].items():
+            if (out / name).stat().st_size != info.get("bytes"):
+                return False
+        written = (out / MANIFEST).stat().st_mtime
+        newest_input = max(Path(p).stat().st_mtime for p in job.inputs)
+    except (OSError, TypeError, ValueError):
+        return False
+    return written > newest_input
+
+
+def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
+              overrides: Sequence[str] = (), mapping: str | None = None,
+              calibration: str | None = None, rerun: bool = True,
+              force: bool = False) -> tuple[list[Job], list[str]]:
+    """The jobs of a batch (and notes for the user), up-to-date ones marked."""
+    logs, notes = expand_logs(patterns)
+    if not logs:
+        raise InputError("no log to process" + (f" ({'; '.join(notes)})" if notes else ""),
+                         where="fuse batch",
+                         hint="name log files or quoted globs, e.g. 'logs/**/*.mcap'")
+    jobs = []
+    for log, name in zip(logs, output_names(logs), strict=True):
+        job = Job(log=log, outdir=str(Path(outroot) / name), config=config,
+                  overrides=tuple(overrides), mapping=mapping, calibration=calibration,
+                  rerun=rerun, truth=truth_beside(log))
+        job.up_to_date = not force and is_up_to_date(job)
+        jobs.append(job)
+    return jobs, notes
+
+
+# ----------------------------------------------------------------------------- one job
+
+
+_EVAL_LOCK = threading.Lock()  # ``fuse evaluate`` prints: one capture at a time per process
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one log as ``fuse run`` would and return its summary row (never raises)."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"log": job.log, "output": job.outdir}
+    try:
+        from fusecli.api import run
+        from fusecli.config import load_config
+
+        cfg = load_config(job.config, list(job.overrides))
+        mapping: Any = None
+        if job.mapping is not None:
+            from fusecli.config import load_input_mapping
+
+            mapping = load_input_mapping(job.mapping)
+        result = run(cfg, [job.log], calibration=job.calibration, mapping=mapping)
+        result.inputs = [i for i in (job.config, job.log, mapping, job.calibration) if i]
+        result.write(job.outdir, rerun=job.rerun, command=job.command)
+        report = result.report
+    except FuseError as err:
+        row.update(status="failed", error=f"{err.kind}: {err.one_line()}")
+        row["task_s"] = time.perf_counter() - t0
+        return row
+    except MemoryError:
+        row.update(status="failed", error="out of memory")
+        row["task_s"] = time.perf_counter() - t0
+        return row
+    except Exception as err:  # a bug in fuse: this log fails, the batch goes on
+        from fusecli.errors import printable
+
+        row.update(status="failed", error=f"internal error: {type(err).__name__}: "
+                                          f"{printable(str(err), 200)}")
+        row["task_s"] = time.perf_counter() - t0
+        return row
+    row.update(status="ok", **report_fields(report))
+    row.update(truth_fields(job))
+    row["task_s"] = time.perf_counter() - t0
+    return row
+
+
+def skipped_row(job: Job) -> dict[str, Any]:
+    """The row of a log whose outputs are up to date, from the report.json already there."""
+    row: dict[str, Any] = {"log": job.log, "output": job.outdir, "status": "skipped"}
+    try:
+        report = json.loads((Path(job.outdir) / "report.json").read_text())
+    except (OSError, ValueError) as err:
+        row.update(status="failed", error=f"cannot read the earlier report.json: {err}")
+        return row
+    row.update(report_fields(report))
+    row.update(truth_fields(job))
+    return row
+
+
+def report_fields(report: dict[str, Any]) -> dict[str, Any]:
+    """The summary columns taken from a report.json: samples, duration, NIS, rejections, rests."""
+    timings = report.get("timings") or {}
+    rests = report.get("rest_intervals_s") or []
+    span = report.get("time_span_s")
+    out: dict[str, Any] = {
+        "samples": report.get("samples"),
+        "duration_s": (span[1] - span[0]) if isinstance(span, list) and len(span) == 2
+        else None,
+        "wall_s": sum(float(v) for v in timings.values() if isinstance(v, int | float)),
+        "rests": len(rests),
+        "rest_s": sum(b - a for a, b in rests),
+        "warnings": len(report.get("warnings") or []),
+    }
+    for name, s in sorted((report.get("sensors") or {}).items()):
+        out[f"nis_mean_{name}"] = s.get("nis_mean_accepted")
+        out[f"rejected_{name}"] = s.get("rejected_fraction")
+    return out
+
+
+_TRUTH_KEYS = ("attitude_total_deg", "attitude_heading_deg", "attitude_inclination_deg",
+               "position_rmse_m", "position_final_m", "position_max_m")
+
+
+def truth_fields(job: Job) -> dict[str, Any]:
+    """Errors against the ``*.truth.csv`` beside the log, as ``fuse evaluate --json`` gives
+    them for the run's trajectory (nothing when there is no truth)."""
+    if job.truth is None:
+        return {}
+    out: dict[str, Any] = {"truth": job.truth}
+    traj = Path(job.outdir) / "trajectory.csv"
+    if not traj.is_file():
+        traj = Path(job.outdir) / "trajectory.tum"
+    if not traj.is_file():
+        out["truth_error"] = "no trajectory file to score"
+        return out
+    from fusecli.cli.evaluate_cmd import command as evaluate
+
+    buf, err = io.StringIO(), io.StringIO()
+    try:
+        with _EVAL_LOCK, contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+            evaluate.main(args=[str(traj), job.truth, "--json"], standalone_mode=False)
+        scores = json.loads(buf.getvalue())
+    except FuseError as e:
+        out["truth_error"] = e.one_line()
+        return out
+    except (ValueError, SystemExit) as e:
+        out["truth_error"] = f"fuse evaluate failed: {e}"
+        return out
+    for key in _TRUTH_KEYS:
+        if scores.get(key) is not None:
+            out[key] = scores[key]
+    return out
+
+
+# ----------------------------------------------------------------------------- the batch
+
+
+@dataclass
+class BatchOutcome:
+    """The rows of a batch in the order of the logs, and how long it took."""
+
+    rows: list[dict[str, Any]] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        """The rows of the logs that failed."""
+        return [r for r in self.rows if r.get("status") == "failed"]
+
+
+def warm_worker() -> str:
+    """Import the pipeline in a worker (numba's compiled kernels then load from its file cache
+    on the first log) so the first task does not pay the imports; returns the worker's pid."""
+    import fusecli.api
+    import fusecli.engines
+    import fusecli.io.rerun_writer  # noqa: F401 - loaded for the first log's writing
+
+    return str(os.getpid())
+
+
+def run_batch(client: Any, jobs: Sequence[Job],
+              progress: Callable[[int, int, int, float], None] | None = None) -> BatchOutcome:
+    """Run the jobs not up to date on the Dask client's workers; rows in the jobs' order.
+
+    ``progress(done, total, failed, elapsed_s)`` is called after every finished log. A
+    worker that dies on a log (killed, out of memory) fails that log's row.
+    """
+    t0 = time.perf_counter()
+    rows: list[dict[str, Any] | None] = [None] * len(jobs)
+    total, done, failed = len(jobs), 0, 0
+    todo = []
+    for i, job in enumerate(jobs):
+        if job.up_to_date:
+            rows[i] = skipped_row(job)
+            done += 1
+            failed += rows[i]["status"] == "failed"  # type: ignore[index]
+        else:
+            todo.append(i)
+    if progress is not None and done:
+        progress(done, total, failed, time.perf_counter() - t0)
+    futures: dict[Any, int] = {}
+    if todo:
+        from distributed import as_completed
+    for i in todo:
+        # pure=False: a re-run of the same job is new work, not a cached result
+        fut = client.submit(run_job, jobs[i], pure=False, key=f"fuse-run-{i}-{os.getpid()}-"
+                            f"{time.monotonic_ns()}")
+        futures[fut] = i
+    for fut in as_completed(futures) if futures else ():
+        i = futures[fut]
+        try:
+            row = fut.result()
+        except Exception as err:  # the task never returned: its worker died, or cancelled
+            row = {"log": jobs[i].log, "output": jobs[i].outdir, "status": "failed",
+                   "error": f"the worker running it was lost ({type(err).__name__}: "
+                            f"{str(err)[:160]}); out of memory?"}
+        rows[i] = row
+        done += 1
+        failed += row.get("status") == "failed"
+        if progress is not None:
+            progress(done, total, failed, time.perf_counter() - t0)
+    return BatchOutcome(rows=[r for r in rows if r is not None],
+                        wall_s=time.perf_counter() - t0)
+
+
+def _columns(rows: Iterable[dict[str, Any]]) -> list[str]:
+    first = ["log", "status", "error", "output", "samples", "duration_s", "wall_s", "task_s",
+             "rests", "rest_s", "warnings"]
+    seen = {k for r in rows for k in r}
+    rest = sorted(k for k in seen if k not in first and k != "truth"
+                  and not k.startswith(("attitude_", "position_", "truth")))
+    truth = ["truth", *(k for k in _TRUTH_KEYS if k in seen), "truth_error"]
+    return [c for c in [*first, *rest, *truth] if c in seen]
+
+
+def write_summary(outroot: str | Path, outcome: BatchOutcome, *,
+                  meta: dict[str, Any] | None = None) -> tuple[Path, Path]:
+    """Write ``summary.csv`` and ``summary.json`` (one row per log) into outroot, atomically."""
+    import csv
+
+    from fusecli.evaluate import finite_json
+    from fusecli.io.atomic import atomic_open
+    from fusecli.io.outputs import output_errors
+
+    root = Path(outroot)
+    with output_errors(root, action="cannot create the output folder"):
+        root.mkdir(parents=True, exist_ok=True)
+    cols = _columns(outcome.rows)
+    csv_path, json_path = root / "summary.csv", root / "summary.json"
+    with atomic_open(csv_path, "w") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in outcome.rows:
+            w.writerow({k: _cell(r.get(k)) for k in cols})
+    doc = {"fuse_batch": 1, **(meta or {}), "wall_s": outcome.wall_s,
+           "logs": len(outcome.rows),
+           "ok": sum(r.get("status") == "ok" for r in outcome.rows),
+           "skipped": sum(r.get("status") == "skipped" for r in outcome.rows),
+           "failed": len(outcome.failed), "rows": outcome.rows}
+    with atomic_open(json_path, "w") as fh:
+        fh.write(json.dumps(finite_json(doc), indent=2) + "\n")
+    return csv_path, json_path
+
+
+def _cell(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+@contextlib.contextmanager
+def local_client(workers: int | None = None, *, processes: bool = True) -> Iterator[Any]:
+    """A ``dask.distributed`` Client on a LocalCluster: ``workers`` single-threaded worker
+    processes (default: one per core), no dashboard, quiet logs."""
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
+                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+            Client(cluster) as client:
+        yield client

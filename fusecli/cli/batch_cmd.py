@@ -1,0 +1,170 @@
+"""``fuse batch``: ``fuse run`` over many logs on Dask, one output folder each, plus a summary."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import click
+
+from fusecli.errors import ConfigError
+
+
+@click.command("batch")
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.argument("logs", nargs=-1, metavar="LOG...")
+@click.option("-o", "--output", "outroot", default=None, metavar="OUTROOT",
+              help="Folder for one output folder per log, summary.csv and summary.json.")
+@click.option("--input", "-i", "mapping", type=click.Path(dir_okay=False), default=None,
+              help="YAML mapping describing the logs' layout (as fuse run --input).")
+@click.option("--calibration", "-c", default=None, metavar="CALIB.yaml",
+              help="Calibration from `fuse calibrate`, applied to every log.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config key, e.g. --set filter.smoother=none (repeatable).")
+@click.option("--workers", "-w", type=click.IntRange(min=1), default=None,
+              help="Worker processes of the local cluster (default: one per core).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Use a running Dask scheduler (e.g. tcp://host:8786) instead of a local "
+                   "cluster; its workers must see the same files.")
+@click.option("--force", is_flag=True, help="Redo logs whose outputs are up to date.")
+@click.option("--no-rerun", is_flag=True, help="Do not write recording.rrd.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="No progress on stderr (failures and the final line are still printed).")
+def command(config: str, logs: tuple[str, ...], outroot: str | None, mapping: str | None,
+            calibration: str | None, overrides: tuple[str, ...], workers: int | None,
+            scheduler: str | None, force: bool, no_rerun: bool, quiet: bool) -> None:
+    """Run CONFIG over each LOG separately (in parallel) and summarise the runs.
+
+    Each log gets the files `fuse run` writes, in OUTROOT/<its path below the logs' common
+    folder, without suffix>; OUTROOT/summary.csv and summary.json hold one row per log
+    (status, samples, duration, wall time, NIS means and rejected fractions per sensor,
+    rests, and the errors against X.truth.csv when one lies beside X.csv). Logs whose outputs
+    are complete and newer than the log and the config are skipped (--force redoes them). A
+    log that fails does not stop the others; the exit code is 2 if any failed.
+
+    \b
+    Examples:
+      fuse batch configs/ahrs.yaml sample_logs/phone.csv sample_logs/walk.csv -o out/
+      fuse batch configs/imu.yaml 'logs/**/*.mcap' -o results/ --workers 4
+      fuse batch configs/ahrs.yaml 'logs/*.csv' -o results/ --scheduler tcp://head:8786
+    """
+    from fusecli.batch import plan_jobs, write_summary
+    from fusecli.config import load_config, load_input_mapping
+    from fusecli.io.outputs import check_output_arg
+
+    if not logs:
+        raise ConfigError("no log given", where="fuse batch",
+                          hint="fuse batch CONFIG LOG... -o OUTROOT (globs in quotes)")
+    if outroot is None:
+        raise ConfigError("no output folder given", where="fuse batch",
+                          hint="-o OUTROOT: one folder per log is written inside it")
+    check_output_arg(outroot)
+    if outroot == "-":
+        raise ConfigError("fuse batch writes folders, not a stream", where="-o/--output",
+                          hint="name a folder (fuse run -o - streams one log's trajectory)")
+    if scheduler is not None and workers is not None:
+        raise ConfigError("--workers sizes the local cluster; with --scheduler the cluster's "
+                          "own workers are used", where="fuse batch --workers",
+                          hint="drop --workers, or drop --scheduler")
+    if "-" in (config, calibration, *logs):
+        raise ConfigError("fuse batch reads files, not stdin (-)", where="fuse batch",
+                          hint="save the input to a file first")
+    from fusecli.io.staging import check_output_folder
+
+    check_output_folder(outroot)
+    load_config(config, list(overrides))  # a bad config or --set fails before any work
+    if mapping is not None:
+        load_input_mapping(mapping)
+    jobs, notes = plan_jobs(config, logs, outroot, overrides=overrides, mapping=mapping,
+                            calibration=calibration, rerun=not no_rerun, force=force)
+    for note in notes:
+        click.echo(f"fuse: warning: {note}", err=True)
+    show = not quiet and sys.stderr.isatty()
+    fresh = sum(not j.up_to_date for j in jobs)
+    if not quiet:
+        click.echo(f"fuse: batch of {len(jobs)} logs ({len(jobs) - fresh} up to date) → "
+                   f"{outroot}", err=True)
+    outcome = _run(jobs, workers, scheduler, _Progress() if show else None)
+    meta = {"config": config, "set": list(overrides), "scheduler": scheduler or "local",
+            "workers": outcome_workers(workers, scheduler)}
+    csv_path, _ = write_summary(outroot, outcome, meta=meta)
+    for row in outcome.failed:
+        click.echo(f"fuse: failed: {row['log']}: {row.get('error')}", err=True)
+    counts = {s: sum(r.get("status") == s for r in outcome.rows)
+              for s in ("ok", "skipped", "failed")}
+    click.echo(f"fuse: {len(jobs)} logs: {counts['ok']} done, {counts['skipped']} up to date "
+               f"(skipped), {counts['failed']} failed in {outcome.wall_s:.1f} s; summary: "
+               f"{csv_path}", err=True)
+    if counts["failed"]:
+        sys.exit(2)
+
+
+def outcome_workers(workers: int | None, scheduler: str | None) -> int | None:
+    """The number of local workers (None for an external scheduler)."""
+    import os
+
+    return None if scheduler else (workers or os.cpu_count() or 1)
+
+
+def _run(jobs: list[Any], workers: int | None, scheduler: str | None,
+         progress: _Progress | None) -> Any:
+    """Start (or connect to) the cluster, warm its workers, run the jobs."""
+    try:
+        return _on_cluster(jobs, workers, scheduler, progress)
+    finally:
+        if progress is not None:
+            progress.finish()
+
+
+def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
+                progress: _Progress | None) -> Any:
+    from fusecli.batch import local_client, run_batch, warm_worker
+
+    if all(j.up_to_date for j in jobs):
+        return run_batch(None, jobs, progress)
+    if scheduler is None:
+        with local_client(workers) as client:
+            client.run(warm_worker)
+            return run_batch(client, jobs, progress)
+    import distributed
+
+    try:
+        client = distributed.Client(scheduler, timeout=10)
+    except (OSError, TimeoutError, ValueError) as err:
+        raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {err}",
+                          where="fuse batch --scheduler",
+                          hint="start one with `dask scheduler` (and `dask worker ADDRESS` "
+                               "on each node), or drop --scheduler") from None
+    with client:
+        client.run(warm_worker)
+        return run_batch(client, jobs, progress)
+
+
+class _Progress:
+    """``logs done/total, failed, ETA`` on one stderr line (only used on a terminal)."""
+
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+        self.width = 0
+
+    def __call__(self, done: int, total: int, failed: int, elapsed: float) -> None:
+        eta = elapsed / done * (total - done) if done else float("nan")
+        text = (f"fuse: {done}/{total} logs" + (f", {failed} failed" if failed else "")
+                + (f", ETA {_clock(eta)}" if done < total and done else "")
+                + f" ({_clock(elapsed)})")
+        sys.stderr.write("\r" + text.ljust(self.width))
+        sys.stderr.flush()
+        self.width = len(text)
+
+    def finish(self) -> None:
+        if self.width:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _clock(seconds: float) -> str:
+    s = round(seconds)
+    if s >= 3600:
+        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+    return f"{s // 60}:{s % 60:02d}"

@@ -1,0 +1,156 @@
+"""``fuse batch``: one ``fuse run`` per log on Dask, a summary, resume, failures that stay alone.
+
+The CLI runs in-process on a LocalCluster of two *threads* (``fusecli.batch.local_client``
+patched to ``processes=False``) so the tests need no worker start-up; the logs are cut to a
+few seconds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from fusecli import batch
+from tests.helpers import run_cli
+
+REPO = Path(__file__).resolve().parents[2]
+AHRS = str(REPO / "configs" / "ahrs.yaml")
+
+
+@pytest.fixture
+def threads_cluster(monkeypatch):
+    """fuse batch on two worker threads in this process (fast start, same code path)."""
+    real = batch.local_client
+
+    @contextlib.contextmanager
+    def local(workers=None, *, processes=True):
+        with real(2, processes=False) as client:
+            yield client
+
+    monkeypatch.setattr(batch, "local_client", local)
+
+
+@pytest.fixture
+def logs(tmp_path) -> Path:
+    """Three short logs in two folders (one with its truth beside it) and a broken one."""
+    lines = (REPO / "sample_logs" / "phone.csv").read_text().splitlines()
+    truth = (REPO / "sample_logs" / "phone.truth.csv").read_text()
+    root = tmp_path / "logs"
+    (root / "a").mkdir(parents=True)
+    (root / "b").mkdir()
+    (root / "a" / "phone.csv").write_text("\n".join(lines[:500]) + "\n")
+    (root / "a" / "phone.truth.csv").write_text(truth)
+    (root / "b" / "phone.csv").write_text("\n".join(lines[:1:] + lines[300:700]) + "\n")
+    (root / "b" / "broken.csv").write_text("\n".join(lines[:5]) + "\n1.0,2.0\n")
+    return root
+
+
+def _batch(logs: Path, out: Path, *extra: str):
+    return run_cli(["batch", AHRS, str(logs / "**" / "*.csv"), "-o", str(out), "--no-rerun",
+                    *extra])
+
+
+def _rows(out: Path) -> dict[str, dict[str, str]]:
+    with (out / "summary.csv").open() as fh:
+        return {Path(r["log"]).parent.name + "/" + Path(r["log"]).name: r
+                for r in csv.DictReader(fh)}
+
+
+def test_batch_fails_alone_matches_fuse_run_and_resumes(tmp_path, logs, threads_cluster):
+    out = tmp_path / "out"
+    r = _batch(logs, out)
+    assert r.code == 2, r.err  # one log failed, after the others finished
+    assert "broken.csv" in r.err and "failed" in r.err
+    assert "\r" not in r.err and "/3 logs" not in r.err  # no progress line off a terminal
+    rows = _rows(out)
+    assert set(rows) == {"a/phone.csv", "b/phone.csv", "b/broken.csv"}  # truth not a log
+    assert rows["b/broken.csv"]["status"] == "failed"
+    assert "broken.csv:6" in rows["b/broken.csv"]["error"]  # names the file and line
+    for name in ("a/phone.csv", "b/phone.csv"):
+        assert rows[name]["status"] == "ok", rows[name]
+        report = json.loads((out / name.replace(".csv", "") / "report.json").read_text())
+        assert int(rows[name]["samples"]) == report["samples"] > 0
+        assert float(rows[name]["nis_mean_acc"]) == pytest.approx(
+            report["sensors"]["acc"]["nis_mean_accepted"], rel=1e-5)
+    # the truth beside a/phone.csv is scored as `fuse evaluate` scores it
+    assert rows["a/phone.csv"]["truth"].endswith("phone.truth.csv")
+    ev = run_cli(["evaluate", str(out / "a" / "phone" / "trajectory.csv"),
+                  str(logs / "a" / "phone.truth.csv"), "--json"])
+    assert float(rows["a/phone.csv"]["attitude_total_deg"]) == pytest.approx(
+        json.loads(ev.out)["attitude_total_deg"], rel=1e-5)
+    assert rows["b/phone.csv"]["truth"] == ""
+    doc = json.loads((out / "summary.json").read_text())
+    assert (doc["ok"], doc["failed"], len(doc["rows"])) == (2, 1, 3)
+
+    # bit-identical to `fuse run` on each log
+    for name in ("a/phone", "b/phone"):
+        single = tmp_path / "single" / name
+        s = run_cli(["run", AHRS, str(logs / f"{name}.csv"), "-o", str(single), "-q",
+                     "--no-rerun"])
+        assert s.code == 0, s.err
+        for f in ("trajectory.csv", "trajectory.tum"):
+            assert (out / name / f).read_bytes() == (single / f).read_bytes(), (name, f)
+
+    # a re-run skips the complete, newer outputs and retries the failed log
+    manifest = out / "a" / "phone" / "manifest.json"
+    before = manifest.read_text()
+    r = _batch(logs, out)
+    assert r.code == 2
+    rows = _rows(out)
+    assert [rows[n]["status"] for n in ("a/phone.csv", "b/phone.csv", "b/broken.csv")] == [
+        "skipped", "skipped", "failed"]
+    assert rows["a/phone.csv"]["samples"] != "" and rows["a/phone.csv"]["attitude_total_deg"]
+    assert manifest.read_text() == before  # not rewritten
+
+    # a log newer than its outputs is redone; so is an output folder that lost a file
+    log_b = logs / "b" / "phone.csv"
+    later = manifest.stat().st_mtime + 5
+    os.utime(log_b, (later, later))
+    (out / "a" / "phone" / "trajectory.tum").unlink()
+    r = _batch(logs, out)
+    rows = _rows(out)
+    assert rows["a/phone.csv"]["status"] == rows["b/phone.csv"]["status"] == "ok"
+    assert (out / "a" / "phone" / "trajectory.tum").is_file()
+
+    # other --set values are another command: redone; --force redoes everything
+    os.utime(log_b, None)
+    r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), str(log_b), "-o", str(out),
+                 "--no-rerun", "--force", "-q"])
+    assert r.code == 0, r.err
+    assert r.err.count("\n") == 1  # -q: only the final line
+    assert {row["status"] for row in _rows(out).values()} == {"ok"}
+
+
+def test_all_good_logs_exit_0(tmp_path, logs, threads_cluster):
+    r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), str(logs / "b" / "phone.csv"),
+                 "-o", str(tmp_path / "o"), "--no-rerun", "--set", "filter.smoother=none"])
+    assert r.code == 0, r.err
+    rows = list(_rows(tmp_path / "o").values())
+    assert [row["status"] for row in rows] == ["ok", "ok"]
+    report = json.loads((tmp_path / "o" / "a" / "phone" / "report.json").read_text())
+    assert report["filter"]["smoother"] == "none"
+
+
+def test_user_errors_before_any_work(tmp_path, logs):
+    assert "no output folder" in run_cli(["batch", AHRS, str(logs / "a" / "phone.csv")]).err
+    r = run_cli(["batch", AHRS, str(logs / "nothing*.csv"), "-o", str(tmp_path / "o")])
+    assert r.code == 2 and "no log to process" in r.err and "matched no file" in r.err
+    r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), "-o", str(tmp_path / "o"),
+                 "--set", "filter.smoother=sometimes"])
+    assert r.code == 2 and "smoother" in r.err
+    r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), "-o", str(tmp_path / "o"),
+                 "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"])
+    assert r.code == 2 and "--workers" in r.err
+    assert not (tmp_path / "o").exists()
+
+
+def test_output_folder_names_do_not_collide(tmp_path):
+    names = batch.output_names([str(tmp_path / "a" / "x.csv"), str(tmp_path / "b" / "x.csv"),
+                                str(tmp_path / "c" / "y.csv"), str(tmp_path / "c" / "y.mcap")])
+    assert names == ["a/x", "b/x", "c/y.csv", "c/y.mcap"]
+    assert batch.output_names([str(tmp_path / "only.csv")]) == ["only"]
