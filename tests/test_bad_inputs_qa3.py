@@ -195,3 +195,15 @@ def test_evaluate_converts_a_ned_trajectory_to_the_enu_truth(tmp_path):
                  "--truth-frame", "ned"])
     assert r.code == 0 and json.loads(r.out)["attitude_total_deg"] < 1e-6, r.err
     assert "turned" not in r.err and "differ" not in r.err
+
+
+@pytest.mark.parametrize("size", [0, 10, (1 << 16) - 1, 1 << 16, (1 << 16) + 7, 300_000])
+def test_read_stdin_keeps_every_byte(size):
+    import io
+
+    from fusecli.io.sniff import read_stdin
+
+    body = (HEADER + "\n" + "\n".join(PHONE_ROWS[1:]) * 40).encode()[:size]
+    src = read_stdin(io.BytesIO(b"\xef\xbb\xbf" + body))  # a BOM is dropped, nothing else
+    assert src.data == body and src.name == "<stdin>"
+    assert src.head == body[: len(src.head)] and len(src.head) >= min(size, (1 << 16) - 3)

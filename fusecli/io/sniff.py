@@ -71,7 +71,7 @@ def _read_stream(fh: Any, name: str) -> tuple[bytes, bytes]:
 
 
 def read_stdin(stdin: Any = None) -> Source:
-    """Read standard input once into a Source."""
+    """Read standard input (a binary stream: ``sys.stdin.buffer``) once into a Source."""
     stream = stdin if stdin is not None else getattr(sys.stdin, "buffer", sys.stdin)
     if stream is None:
         raise InputError("standard input is closed", where="-",
@@ -81,9 +81,6 @@ def read_stdin(stdin: Any = None) -> Source:
     except (OSError, ValueError) as err:  # closed or unreadable descriptor
         raise InputError(f"cannot read standard input: {getattr(err, 'strerror', None) or err}",
                          where="-", hint="pipe the data in or name the file") from None
-    if isinstance(data, str):  # a text stream without .buffer (tests, embedding)
-        data = data.encode()
-        head = data[:HEAD_BYTES]
     return Source("<stdin>", strip_bom(head), data=strip_bom(data))
 
 
