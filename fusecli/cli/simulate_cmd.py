@@ -212,9 +212,19 @@ def command(scenario: str, output: str, duration: float, rate: float | None,
     else:
         log, truth, what = _target(duration, rate or 10.0, seed)
     out = Path(output)
-    write_canonical_csv(log, out)
     if truth_path(out).exists():
         click.echo(f"fuse: warning: replacing the existing truth file {truth_path(out)} "
                    f"(the truth of {out} always goes to NAME.truth.csv)", err=True)
-    write_canonical_csv(truth, truth_path(out))
+    write_pair(log, out, truth, truth_path(out))
     click.echo(f"fuse: wrote {out} ({what}) and {truth_path(out)}", err=True)
+
+
+def write_pair(log: SensorLog, out: Path, truth: SensorLog, truth_out: Path) -> None:
+    """Write the log and its truth both or neither: each goes to a temporary file first and
+    both are renamed only once both are complete (Ctrl-C, SIGTERM or a full disk while
+    writing leaves the previous files, or none, and no temporary file)."""
+    from fusecli.io.atomic import atomic_open
+
+    with atomic_open(out, "wb") as fh_log, atomic_open(truth_out, "wb") as fh_truth:
+        write_canonical_csv(log, fh_log)
+        write_canonical_csv(truth, fh_truth)

@@ -30,6 +30,15 @@ class WalkSim:
     n_steps: int
 
 
+#: rows per scipy rotation call (a fraction of a second each)
+BLOCK = 1 << 16
+
+
+def _blocks(n: int, start: int = 0) -> list[tuple[int, int]]:
+    """[a, b) row ranges of at most ``BLOCK`` rows covering start … n."""
+    return [(a, min(a + BLOCK, n)) for a in range(start, n, BLOCK)]
+
+
 def _min_jerk(s: np.ndarray) -> np.ndarray:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
@@ -84,18 +93,28 @@ def simulate_walk(n_steps: int = 16, seed: int = 0, *, rate: float = 400.0,
         yaw = new_yaw
     tt = np.concatenate(t_list)
     pos = np.concatenate(pos_list)
-    rot = Rotation.from_euler("ZY", np.column_stack([np.concatenate(yaw_list),
-                                                     -np.concatenate(pitch_list)]))
+    angles = np.column_stack([np.concatenate(yaw_list), -np.concatenate(pitch_list)])
     stance = np.concatenate(stance_list)
+    n = tt.size
+    # scipy's rotation calls run in C without a signal check: blocks keep Ctrl-C/SIGTERM
+    # prompt on long walks (each row is computed alone, so the result does not change)
+    xyzw = np.empty((n, 4))
+    for a, b in _blocks(n):
+        xyzw[a:b] = Rotation.from_euler("ZY", angles[a:b]).as_quat()
     # body rates from consecutive attitudes: ω_k = Log(R_{k-1}ᵀ R_k)/dt (zero-order hold)
-    rel = rot[:-1].inv() * rot[1:]
-    w = np.vstack([np.zeros((1, 3)), rel.as_rotvec() / dt])
+    w = np.zeros((n, 3))
+    for a, b in _blocks(n, start=1):
+        rot = Rotation.from_quat(xyzw[a - 1:b])
+        w[a:b] = (rot[:-1].inv() * rot[1:]).as_rotvec() / dt
     vel = np.gradient(pos, dt, axis=0)
     a_world = np.gradient(vel, dt, axis=0)
     a_world[stance] = 0.0
     f_world = a_world + np.array([0.0, 0.0, 9.81])
-    acc = rot.inv().apply(f_world) + acc_noise * rng.standard_normal(f_world.shape)
+    acc = np.empty_like(f_world)
+    for a, b in _blocks(n):
+        acc[a:b] = Rotation.from_quat(xyzw[a:b]).inv().apply(f_world[a:b])
+    acc += acc_noise * rng.standard_normal(f_world.shape)
     gyr = w + np.asarray(gyro_bias) + gyro_noise * rng.standard_normal(w.shape)
-    q = rot.as_quat()[:, [3, 0, 1, 2]]
+    q = xyzw[:, [3, 0, 1, 2]]
     t_ns = 1_000_000_000 + np.round(tt * 1e9).astype(np.int64)
     return WalkSim(t_ns, gyr, acc, pos, q, stance, n_steps)

@@ -342,9 +342,39 @@ def test_signal_while_writing_leaves_no_temp_file(tmp_path, log, sig, code):
     _no_temp_files(tmp_path)
 
 
-def test_simulate_writes_through_the_same_guards(tmp_path):
-    out = tmp_path / "sim.csv"
+def _fail_on_truth(exc: BaseException):
+    """A write_canonical_csv that writes the log but fails while writing the truth."""
+    from fusecli.io.csv_writer import write_canonical_csv
+
+    def write(log, fh):
+        if "truth" in log.sources[0]:
+            fh.write(b"t,half")
+            raise exc
+        write_canonical_csv(log, fh)
+    return write
+
+
+@pytest.mark.parametrize(("exc", "code"), [
+    (KeyboardInterrupt(), 130),
+    (OSError(errno.ENOSPC, "No space left on device", "sim.truth.csv"), 2),
+])
+def test_simulate_writes_through_the_same_guards(tmp_path, monkeypatch, exc, code):
+    # log and truth are committed together: a failure while writing the truth keeps both
+    # previous files and leaves no temporary file
+    out, truth = tmp_path / "sim.csv", tmp_path / "sim.truth.csv"
     r = run_cli(["simulate", "target", "-o", str(out), "--duration", "3"])
     assert r.code == 0, r.err
     data = np.genfromtxt(out, delimiter=",", names=True)
     assert data.size > 10
+    before = out.read_bytes(), truth.read_bytes()
+    monkeypatch.setattr("fusecli.cli.simulate_cmd.write_canonical_csv", _fail_on_truth(exc))
+    r = run_cli(["simulate", "target", "-o", str(out), "--duration", "5", "--seed", "2"])
+    assert r.code == code, r.err
+    assert "Traceback" not in r.err
+    assert (out.read_bytes(), truth.read_bytes()) == before
+    _no_temp_files(tmp_path)
+    out.unlink()
+    truth.unlink()  # a first simulation that fails writes neither file
+    r = run_cli(["simulate", "target", "-o", str(out), "--duration", "5"])
+    assert r.code == code and not out.exists() and not truth.exists()
+    _no_temp_files(tmp_path)
