@@ -22,7 +22,9 @@ Run config sections (all optional except ``model``; defaults make short configs 
                   points: unscented|cubature}, pf: {particles, resampling, ess_threshold, seed},
                   memory_budget: bytes or "512 MB" (RAM of the generic RTS smoother's pass)
     output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
-                  recording's time series), tum: true, csv: true, covariance: diag|full
+                  recording's time series), tum: true, csv: true, covariance: diag|full,
+                  mcap: true (trajectory.mcap), mcap_rate: 50|null Hz, mcap_inputs: false,
+                  mcap_frame_id: map, mcap_child_frame_id: base_link
 
 A calibrate config (``fuse calibrate --config``) has the sections ``calibrate`` and ``input``.
 ``--set filter.type=ukf`` overrides any key of a run config (the value is YAML).
@@ -115,7 +117,13 @@ SCHEMA: dict[str, dict[str, str]] = {
     "output": {"rate": "output rate [Hz] (null: every estimate)", "frame": "ENU or NED",
                "rerun": "write recording.rrd", "rerun_rate": "thin the recording [Hz]",
                "tum": "write trajectory.tum", "csv": "write trajectory.csv",
-               "covariance": "diag or full covariance per output row"},
+               "covariance": "diag or full covariance per output row",
+               "mcap": "write trajectory.mcap (ROS 2 Odometry, /tf, NavSatFix)",
+               "mcap_rate": "Odometry and /tf rate of trajectory.mcap [Hz] (null: every "
+                            "estimate)",
+               "mcap_inputs": "copy the log's streams into trajectory.mcap",
+               "mcap_frame_id": "world frame id in trajectory.mcap",
+               "mcap_child_frame_id": "body frame id in trajectory.mcap"},
     "calibrate": {"standstill": "rest detector options", "noise": "known sensor noise",
                   "gravity": "local gravity [m/s²]", "mag_field": "field magnitude [µT]",
                   "vehicle": "wheel geometry", "allan_min_s": "shortest rest for Allan [s]"},
@@ -159,7 +167,9 @@ DEFAULTS: dict[str, Any] = {
     "filter": {"type": "ekf", "smoother": "none", "max_dt": 1.0, "init": {},
                "attitude": "multiplicative", "ukf": {}, "pf": {}},
     "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": None, "tum": True,
-               "csv": True, "covariance": "diag"},
+               "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 50.0,
+               "mcap_inputs": False, "mcap_frame_id": "map",
+               "mcap_child_frame_id": "base_link"},
 }
 
 
@@ -512,6 +522,11 @@ class OutputConfig:
     tum: bool = True
     csv: bool = True
     covariance: str = "diag"
+    mcap: bool = True  # trajectory.mcap (fusecli.io.trajectory_mcap)
+    mcap_rate: float | None = 50.0  # Odometry and /tf rate [Hz]; None: every estimate
+    mcap_inputs: bool = False
+    mcap_frame_id: str = "map"
+    mcap_child_frame_id: str = "base_link"
     where: Mapping[str, str] = field(default_factory=lambda: _frozen({}), compare=False)
 
 
@@ -850,8 +865,22 @@ def _output(tree: YDict) -> OutputConfig:
         tum=boolean(o, "tum", o.get("tum", d.tum)),
         csv=boolean(o, "csv", o.get("csv", d.csv)),
         covariance=choice(o, "covariance", o.get("covariance", d.covariance), COVARIANCE),
+        mcap=boolean(o, "mcap", o.get("mcap", d.mcap)),
+        mcap_rate=_rate(o, "mcap_rate") if "mcap_rate" in o else d.mcap_rate,
+        mcap_inputs=boolean(o, "mcap_inputs", o.get("mcap_inputs", d.mcap_inputs)),
+        mcap_frame_id=_frame_id(o, "mcap_frame_id", d.mcap_frame_id),
+        mcap_child_frame_id=_frame_id(o, "mcap_child_frame_id", d.mcap_child_frame_id),
         where=key_wheres(o),
     )
+
+
+def _frame_id(o: YDict, key: str, default: str) -> str:
+    """A ROS frame id: a name without spaces."""
+    value = name(o, key, o.get(key, default))
+    if any(c.isspace() for c in value):
+        raise _fail(o, key, f"'{key}' must be a frame id without spaces, got {value!r}",
+                    "e.g. map, odom, base_link")
+    return value
 
 
 def _calibration(tree: YDict) -> CalibrationConfig:
@@ -904,6 +933,12 @@ def _validate(tree: YDict, source: str) -> Config:
         raise ConfigError("output.rerun_rate thins the recording, but output.rerun is false",
                           where=out.where.get("rerun_rate", source),
                           hint="remove rerun_rate or set rerun: true")
+    mcap_keys = [k for k in ("mcap_inputs", "mcap_rate", "mcap_frame_id", "mcap_child_frame_id")
+                 if k in out.where]  # set by the user, for no trajectory.mcap
+    if not out.mcap and mcap_keys:
+        raise ConfigError(f"output.{mcap_keys[0]} shapes trajectory.mcap, but output.mcap is "
+                          "false", where=out.where[mcap_keys[0]],
+                          hint=f"remove {mcap_keys[0]} or set mcap: true")
     if out.covariance != "diag":
         raise ConfigError("output.covariance: full is not written by any output yet (the "
                           "trajectory files hold standard deviations)",

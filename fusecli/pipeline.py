@@ -1,9 +1,9 @@
 """The pipeline behind ``fuse run``: read → calibrate → estimate (filter, smoother) → result.
 
 ``run(cfg, logs)`` returns a RunResult; ``write_outputs(result, cfg, outdir)`` writes
-trajectory.csv, trajectory.tum, report.json and recording.rrd. The estimator is chosen by
-``model.name``: an engine of ``fusecli.engines`` (``attitude``) or a registry model run by the
-generic filters.
+trajectory.csv, trajectory.tum, trajectory.mcap, report.json and recording.rrd. The estimator
+is chosen by ``model.name``: an engine of ``fusecli.engines`` (``attitude``) or a registry
+model run by the generic filters.
 """
 
 from __future__ import annotations
@@ -250,6 +250,7 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
     from fusecli.io.outputs import input_files
 
     out = Path(outdir)
+    enu_result = result  # trajectory.mcap is ENU (REP 103) whatever output.frame says
     if cfg.output.frame == "NED":
         result = to_ned(result)
     written: dict[str, str] = {}
@@ -278,6 +279,11 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
             else:
                 stage.discard("recording.rrd")
                 result.warnings.append("RERUN=off is set: no recording.rrd written")
+        if cfg.output.mcap and result.n:
+            t_mcap = time.perf_counter()
+            written["mcap"] = str(out / "trajectory.mcap")
+            result.report["mcap"] = _write_mcap(enu_result, cfg, stage.path("trajectory.mcap"))
+            result.report["timings"]["mcap_s"] = time.perf_counter() - t_mcap
         text.result()
         if cfg.output.csv:
             written["trajectory"] = str(out / "trajectory.csv")
@@ -295,6 +301,19 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
     for name, path in written.items():
         say(f"wrote {name}: {path}")
     return written
+
+
+def _write_mcap(result: RunResult, cfg: Config, path: Path) -> dict[str, Any]:
+    """Write trajectory.mcap as output.mcap_* say; what it holds, for report.json."""
+    from fusecli.io.trajectory_mcap import write_trajectory_mcap
+
+    counts = write_trajectory_mcap(
+        result, path, frame_id=cfg.output.mcap_frame_id,
+        child_frame_id=cfg.output.mcap_child_frame_id, rate_hz=cfg.output.mcap_rate,
+        inputs=cfg.output.mcap_inputs, enu_reference=result.report.get("enu_reference"))
+    return {"topics": counts, "rate_hz": cfg.output.mcap_rate,
+            "frame_id": cfg.output.mcap_frame_id,
+            "child_frame_id": cfg.output.mcap_child_frame_id, "inputs": cfg.output.mcap_inputs}
 
 
 def _jsonable(obj: Any) -> Any:

@@ -1,4 +1,8 @@
-"""``fuse convert``: a log in any readable format to canonical CSV or ROS 2 MCAP."""
+"""``fuse convert``: a log in any readable format to canonical CSV or ROS 2 MCAP.
+
+A trajectory.csv of ``fuse run`` becomes the estimate's ROS 2 messages (nav_msgs/Odometry,
+/tf, and sensor_msgs/NavSatFix when the report.json beside it has the ENU origin), every row.
+"""
 
 from __future__ import annotations
 
@@ -31,6 +35,9 @@ if TYPE_CHECKING:
 def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output: str,
             calibration: str | None = None) -> None:
     """Convert a log to canonical CSV (SI units, one wide file) or to ROS 2 MCAP.
+
+    A trajectory.csv written by `fuse run` converts to nav_msgs/Odometry and /tf (every row;
+    NavSatFix too when the report.json beside it gives the ENU origin), as trajectory.mcap.
 
     The output is written to a temporary file and renamed when complete. Reader warnings
     (dropped NaNs, duplicate stamps, …) go to stderr.
@@ -65,9 +72,15 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
     if output == "-" or suffix == ".csv":
         write_canonical_csv(log, output)
     elif suffix == ".mcap":
-        from fusecli.io.mcap_writer import write_mcap
+        from fusecli.io.trajectory_mcap import trajectory_from_log
 
-        write_mcap(log, output)
+        traj = trajectory_from_log(log)
+        if traj is not None:  # a trajectory.csv: Odometry, /tf (and NavSatFix)
+            _trajectory_mcap(traj, logs, output)
+        else:
+            from fusecli.io.mcap_writer import write_mcap
+
+            write_mcap(log, output)
     if output != "-":
         counts = [f"{k} {len(s)}" for k, s in log.items()]
         more = f", and {len(counts) - 12} more streams" if len(counts) > 12 else ""
@@ -86,3 +99,21 @@ def _calibrated(log: SensorLog, calib: Calibration) -> SensorLog:
         click.echo("fuse: warning: the calibration has no section for any stream of the log "
                    f"(streams: {', '.join(log)}); written uncalibrated", err=True)
     return out
+
+
+def _trajectory_mcap(traj: object, logs: tuple[str, ...], output: str) -> None:
+    """Write a trajectory's Odometry, /tf (and NavSatFix) to ``output`` atomically."""
+    import json
+
+    from fusecli.io.atomic import atomic_path
+    from fusecli.io.trajectory_mcap import write_trajectory_mcap
+
+    ref = None
+    report = Path(logs[0]).parent / "report.json" if logs and logs[0] != "-" else None
+    if report is not None and report.is_file():
+        try:
+            ref = json.loads(report.read_text()).get("enu_reference")
+        except (OSError, ValueError, AttributeError):
+            ref = None
+    with atomic_path(output) as tmp:
+        write_trajectory_mcap(traj, tmp, rate_hz=None, enu_reference=ref)  # type: ignore[arg-type]

@@ -152,7 +152,13 @@ def _topic(name: str, key: str, topics: dict) -> str:
     return str(topics.get(key, _TOPICS[key]))
 
 
-def _channels(log: SensorLog, topics: dict) -> list[tuple[str, np.ndarray, _Msgs]]:
+def channels(log: SensorLog, topics: dict, *, lenient: bool = False
+             ) -> list[tuple[str, np.ndarray, _Msgs]]:
+    """(topic, stamps, messages) of every stream with a ROS 2 type; others skipped (warned).
+
+    ``lenient``: a stream whose values do not fit its type (local x/y GNSS for NavSatFix) is
+    skipped with a warning instead of raising.
+    """
     out: list[tuple[str, np.ndarray, _Msgs]] = []
     imu: dict[str, dict[str, Stream]] = {}
     skipped = []
@@ -165,7 +171,12 @@ def _channels(log: SensorLog, topics: dict) -> list[tuple[str, np.ndarray, _Msgs
                                          else topics.get("imu", _TOPICS["imu"]))
             imu.setdefault(str(topic), {})[base] = s
         elif base in _TOPICS:
-            out.append((_topic(name, base, topics), s.t_ns, _simple(name, s)))
+            try:
+                out.append((_topic(name, base, topics), s.t_ns, _simple(name, s)))
+            except InputError:
+                if not lenient:
+                    raise
+                skipped.append(name)
         else:
             skipped.append(name)
     for topic, parts in imu.items():
@@ -186,14 +197,27 @@ def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None,
     if compression not in kinds:
         raise ValueError(f"compression must be one of {', '.join(kinds)}, not {compression!r}")
     try:
-        chans = _channels(log, dict(topics or {}))
+        chans = channels(log, dict(topics or {}))
     except InputError as e:
         raise InputError(e.message, where=str(path), hint=e.hint) from None
     if not chans:
         raise InputError("nothing to write: no stream has a ROS 2 message type",
                          where=str(path), hint="streams written: acc gyr ori mag wheels gnss "
                                                "odom speed twist")
-    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+    with atomic_path(path) as tmp:
+        write_channels(tmp, chans, compression=compression)
+
+
+def write_channels(path: str | Path, chans: list[tuple[str, np.ndarray, _Msgs]], *,
+                   compression: str = "zstd", metadata: dict[str, dict[str, str]] | None = None
+                   ) -> None:
+    """Write (topic, stamps, messages) channels in time order to ``path`` (not atomically).
+
+    ``metadata``: MCAP metadata records (name → string map) written after the messages.
+    """
+    kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+             "none": CompressionType.NONE}
+    with open(path, "wb") as f:
         w = Writer(f, chunk_size=1 << 20, compression=kinds[compression])
         w.start(profile="ros2", library="fuse")
         schema_ids: dict[str, int] = {}
@@ -209,9 +233,15 @@ def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None,
         row_all = np.concatenate([np.arange(len(t)) for _, t, _ in chans])
         order = np.argsort(t_all, kind="stable")
         seq = [0] * len(chans)
-        rows = [m.rows for _, _, m in chans]
+        # each channel's messages as one bytes object, sliced per message (no per-row numpy)
+        blobs = [m.rows.tobytes() for _, _, m in chans]
+        widths = [m.rows.shape[1] for _, _, m in chans]
+        add = w.add_message
         for t, c, r in zip(t_all[order].tolist(), ch_all[order].tolist(),
                            row_all[order].tolist(), strict=True):
-            w.add_message(cids[c], t, rows[c][r].tobytes(), t, seq[c])
+            k = widths[c]
+            add(cids[c], t, blobs[c][r * k : (r + 1) * k], t, seq[c])
             seq[c] += 1
+        for name, data in (metadata or {}).items():
+            w.add_metadata(name, data)
         w.finish()

@@ -34,7 +34,8 @@ from fusecli.io.outputs import output_errors, same_file
 
 MANIFEST = "manifest.json"
 #: output names of ``fuse run`` (a folder without a manifest: these are the earlier run's)
-KNOWN_OUTPUTS = ("trajectory.csv", "trajectory.tum", "report.json", "recording.rrd")
+KNOWN_OUTPUTS = ("trajectory.csv", "trajectory.tum", "report.json", "recording.rrd",
+                 "trajectory.mcap")
 
 
 def new_run_id() -> str:

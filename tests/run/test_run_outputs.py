@@ -71,7 +71,7 @@ def test_manifest_names_the_run_of_every_file(tmp_path, log, fake_run):
     report = json.loads((out / "report.json").read_text())
     assert man is not None and man["run"] == report["run"]
     assert set(man["files"]) == {"trajectory.csv", "trajectory.tum", "report.json",
-                                 "recording.rrd"}
+                                 "recording.rrd", "trajectory.mcap"}
     assert {f["run"] for f in man["files"].values()} == {report["run"]}
     for name, f in man["files"].items():
         assert (out / name).stat().st_size == f["bytes"]

@@ -149,6 +149,10 @@ REFUSED = [
     (VEH, ["sensors.gyr.model=yaw_rate_gyro"], r"say which.*components: \[z\]", "sensors.gyr"),
     (GEN, ["output.rerun_rate=10"], r"rerun is false", "output.rerun_rate"),
     (GEN, ["output.covariance=full"], r"not written by any output", "output.covariance"),
+    (GEN, ["output.mcap=false", "output.mcap_inputs=true"], r"output.mcap is false",
+     "output.mcap_inputs"),
+    (GEN, ["output.mcap_frame_id=my map"], r"frame id without spaces", "output.mcap_frame_id"),
+    (GEN, ["output.mcap_rate=0"], r"> 0", "output.mcap_rate"),
     (GEN, ["calibration.auto=true", "calibration.file=c.yaml"], r"both file and auto",
      "calibration"),
     (GEN, ["calibration.gyr.ofset=[0,0,0]"], r"did you mean 'offset'", "calibration.gyr"),
@@ -292,6 +296,11 @@ WALK: dict[str, tuple[list[str], str]] = {
     "output.tum": (["output.tum=false"], GEN),
     "output.csv": (["output.csv=false"], GEN),
     "output.covariance": (["output.covariance=full"], GEN),
+    "output.mcap": (["output.mcap=false"], GEN),
+    "output.mcap_rate": (["output.mcap_rate=10"], GEN),
+    "output.mcap_inputs": (["output.mcap_inputs=true"], GEN),
+    "output.mcap_frame_id": (["output.mcap_frame_id=odom"], GEN),
+    "output.mcap_child_frame_id": (["output.mcap_child_frame_id=imu_link"], GEN),
 }
 #: filter.ukf/pf options need their filter type: relative to that base, not to GEN
 _BASE_OVERRIDES = {"filter.ukf.": ["filter.type=ukf"], "filter.pf.": ["filter.type=pf"],
