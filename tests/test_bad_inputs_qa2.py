@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 from pathlib import Path
 
@@ -46,14 +47,22 @@ def test_mcap_short_record_exits_2_naming_offset(tmp_path, record, length, cmd):
     f = tmp_path / "bad.mcap"
     f.write_bytes(bytes(data))
     args = ["inspect", str(f)] if cmd == "inspect" else \
-        ["run", "configs/vehicle.yaml", str(f), "-o", str(tmp_path / "o")]
+        ["run", "configs/vehicle.yaml", str(f), "-o", str(tmp_path / "o"), "--no-rerun"]
     r = run_cli(args)
     if record == "header":
         assert r.code == 2, r.err
         assert "bad.mcap" in r.err and "byte 8" in r.err and "internal" not in r.err, r.err
         assert len(r.err.strip().splitlines()) == 1
-    else:  # inside a chunk: the record is skipped with a warning, the rest is read
-        assert r.code in (0, 2) and "internal" not in r.err, r.err
+    else:  # inside a chunk: that chunk is skipped with a warning naming it, the rest is read
+        assert r.code == 0, r.err
+        text = r.out + r.err
+        assert f"malformed {record} record in the chunk at byte 43" in text, text
+        assert "the messages in them are lost" in text
+        if cmd == "inspect":  # the odometry of the later chunks is still there, all of it
+            assert re.search(r"odom \[x y z qw.*\n\s+105 samples", r.out), r.out
+        else:
+            assert (tmp_path / "o" / "trajectory.csv").is_file()
+            assert "the file is truncated" not in r.err or "recovered" in r.err
 
 
 @needs_husky

@@ -207,3 +207,15 @@ def test_read_stdin_keeps_every_byte(size):
     src = read_stdin(io.BytesIO(b"\xef\xbb\xbf" + body))  # a BOM is dropped, nothing else
     assert src.data == body and src.name == "<stdin>"
     assert src.head == body[: len(src.head)] and len(src.head) >= min(size, (1 << 16) - 3)
+
+
+def test_walk_blocks_do_not_change_the_walk(monkeypatch):
+    # the walk simulator computes rotations in blocks (so Ctrl-C acts promptly): the block
+    # edges, where a body rate needs the previous block's last attitude, must not show
+    from fusecli.simulate import walk
+
+    whole = walk.simulate_walk(6, 1, rate=100)
+    monkeypatch.setattr(walk, "BLOCK", 7)
+    pieces = walk.simulate_walk(6, 1, rate=100)
+    for a, b in ((whole.gyr, pieces.gyr), (whole.acc, pieces.acc), (whole.q, pieces.q)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

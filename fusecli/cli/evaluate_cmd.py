@@ -91,7 +91,8 @@ def declared_frame(path: str) -> str | None:
         return None
     report = Path(path).with_name("report.json")
     try:
-        frame = json.loads(report.read_text()).get("frame")
+        doc = json.loads(report.read_text())
+        frame = doc.get("frame") or (doc.get("local_frame") or {}).get("axes")
     except (OSError, ValueError, AttributeError):
         return None
     return frame.upper() if isinstance(frame, str) and frame.upper() in ("ENU", "NED") else None

@@ -73,7 +73,8 @@ def _engine_input(cfg: Any, monkeypatch: pytest.MonkeyPatch) -> Any:
         return attitude_params(cfg, log), cfg.filter.smoother, cfg.output
     import fusecli.filters.runner as runner
 
-    def fake(work: SensorLog, motion: Any, bindings: Any, spec: Any, x0: Any, P0: Any) -> Any:
+    def fake(work: SensorLog, motion: Any, bindings: Any, spec: Any, x0: Any, P0: Any,
+             **_kw: Any) -> Any:
         bound = [(b.stream, b.role, b.columns, b.inputs, b.gate, b.gate_timeout,
                   None if b.sensor is None else (b.sensor.name, repr(b.sensor.params),
                                                  b.sensor.R.tolist()))
@@ -305,11 +306,9 @@ WALK: dict[str, tuple[list[str], str]] = {
 #: filter.ukf/pf options need their filter type: relative to that base, not to GEN
 _BASE_OVERRIDES = {"filter.ukf.": ["filter.type=ukf"], "filter.pf.": ["filter.type=pf"],
                    "filter.ukf": ["filter.type=ukf"], "filter.pf": ["filter.type=pf"],
-                   "filter.memory_budget": ["filter.smoother=rts"]}
+                   "filter.memory_budget": ["filter.smoother=rts"],
+                   "output.rerun_rate": ["output.rerun=true"]}
 _RUN_SECTIONS = ("calibration", "model", "sensors.<name>", "filter", "output")
-#: where a run writes each output key's effect (checked by reading that consumer's source)
-_OUTPUT_CONSUMERS = ("fusecli/pipeline.py", "fusecli/cli/run_cmd.py",
-                     "fusecli/engines/attitude.py", "fusecli/engines/generic.py")
 
 
 def _run_keys() -> list[str]:
@@ -322,7 +321,7 @@ def test_walk_covers_every_key():
 
 
 @pytest.mark.parametrize("key", sorted(WALK))
-def test_every_key_has_an_effect_or_is_refused(key, monkeypatch):
+def test_every_key_has_an_effect_or_is_refused(key, monkeypatch, tmp_path_factory):
     overrides, base = WALK[key]
     pre = next((v for p, v in _BASE_OVERRIDES.items() if key.startswith(p)), [])
     if base is ATT and key == "sensors.<name>.noise":
@@ -343,11 +342,12 @@ def test_every_key_has_an_effect_or_is_refused(key, monkeypatch):
             return  # refused by the calibration reader
         assert calib is not None, key
         return
-    if key.startswith("output."):
-        field = key.split(".", 1)[1]
-        assert getattr(changed[-1], field) != getattr(reference[-1], field), key
-        sources = " ".join(Path(p).read_text() for p in _OUTPUT_CONSUMERS)
-        assert f"output.{field}" in sources, f"nothing reads output.{field}"
+    if key.startswith("output.") and changed[0] == reference[0]:
+        # not seen by the engine: it must change the files the run writes
+        tmp = tmp_path_factory.mktemp("out")
+        before = _written(load_config("c.yaml", pre, text=base), tmp / "ref")
+        after = _written(load_config("c.yaml", overrides, text=base), tmp / "new")
+        assert after != before, f"{key} changed neither the engine's input nor the files"
         return
     assert changed != reference, f"{key} changed nothing the engine receives"
 
@@ -359,6 +359,45 @@ def test_every_key_has_an_effect_or_is_refused(key, monkeypatch):
     ("calibrate: {vehicle: {track: -1}}", r"calibrate.vehicle.track.*> 0"),
     ("calibrate: {standstil: {}}", r"did you mean 'standstill'"),
     ("calibrate: {standstill: {false_alarm: 1}}", r"false_alarm.*< 1"),
+def _result() -> Any:
+    """A small planar RunResult (positions, a heading quaternion, std) to write out."""
+    from fusecli.results import RunResult
+
+    n = 40
+    t = np.arange(n, dtype=np.int64) * 50_000_000
+    x = np.column_stack([np.arange(n) * 1.0, np.arange(n) * 0.5, np.ones(n), np.full(n, .5)])
+    yaw = np.full(n, np.arctan2(0.5, 1.0))
+    q = np.column_stack([np.cos(yaw / 2), np.zeros(n), np.zeros(n), np.sin(yaw / 2)])
+    pos = np.column_stack([x[:, :2], np.zeros(n)])
+    return RunResult(t_ns=t, state_names=("px", "py", "vx", "vy"), x=x,
+                     std=np.full((n, 4), 0.1), quaternion=q, position=pos,
+                     report={"timings": {}})
+
+
+def _written(cfg: Any, outdir: Path) -> dict[str, Any]:
+    """What a run writes with ``cfg``: the files and their contents (report.json left out: it
+    echoes every option, so it would differ for an option without effect; a recording by its
+    size: it carries a fresh recording id)."""
+    import json
+
+    from fusecli.pipeline import write_outputs
+
+    result = _result()
+    result.raw = _log()
+    write_outputs(result, cfg, outdir, rerun=True)
+    files: dict[str, Any] = {}
+    for f in sorted(outdir.iterdir()):
+        if f.name == "manifest.json":
+            files[f.name] = sorted(json.loads(f.read_text()).get("files", {}))
+        elif f.name == "report.json":
+            continue
+        elif f.suffix in (".rrd", ".mcap"):
+            files[f.name] = f.stat().st_size
+        else:
+            files[f.name] = f.read_bytes().replace(str(outdir).encode(), b"OUT")
+    return files
+
+
     ("calibrate: {noise: {sigma_gyr: [1, 2]}}", r"one value or 3"),
     ("calibrate: {allan_min_s: .inf}", r"finite"),
     ("model: {name: attitude}", r"unknown key 'model' in the calibrate config"),
