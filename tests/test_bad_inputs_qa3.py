@@ -219,3 +219,131 @@ def test_walk_blocks_do_not_change_the_walk(monkeypatch):
     pieces = walk.simulate_walk(6, 1, rate=100)
     for a, b in ((whole.gyr, pieces.gyr), (whole.acc, pieces.acc), (whole.q, pieces.q)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+
+
+# --------------------------------------------------------------------------- fuzzing (issue 11)
+# any YAML document as a calibrate config, a calibration document, or (through the CLI) a run
+# config: accepted or refused with a FuseError / exit 2 — never another exception, exit 1 or a
+# hang. The library-level fuzzing of run configs and mappings is in test_yaml_and_evaluate.py.
+
+import contextlib  # noqa: E402
+import os  # noqa: E402
+import time  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from fusecli.errors import FuseError  # noqa: E402
+
+_N = int(os.environ.get("FUSE_FUZZ_EXAMPLES", "40"))
+_fuzz = settings(max_examples=_N, deadline=None, suppress_health_check=list(HealthCheck))
+_WORDS = ["gyr", "acc", "mag", "wheels", "offset", "sensitivity", "misalignment", "hard_iron",
+          "soft_iron", "noise_std", "offset_std", "bias_track", "t_s", "radius", "nominal_radius",
+          "field_magnitude", "fuse_calibration", "calibrate", "standstill", "vehicle", "noise",
+          "track", "left", "right", "window_s", "false_alarm", "sigma_gyr", "allan_min_s",
+          "model", "name", "attitude", "sensors", "filter", "output", "gate", "std", "rate",
+          "smoother", "rts", "none", "frame", "NED", "rl", "rr", "x", "z"]
+_num = st.one_of(st.integers(-3, 10**12), st.floats(allow_nan=True, allow_infinity=True))
+_scalar = st.one_of(st.none(), st.booleans(), _num, st.sampled_from(_WORDS),
+                    st.text(max_size=5))
+_doc = st.recursive(_scalar, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.lists(_num, min_size=3, max_size=3),
+    st.lists(st.lists(_num, min_size=3, max_size=3), min_size=3, max_size=3),
+    st.dictionaries(st.sampled_from(_WORDS), inner, max_size=5)), max_leaves=20)
+_CALIBRATION = st.fixed_dictionaries(
+    {"fuse_calibration": st.one_of(st.just(1), _scalar)},
+    optional={s: st.one_of(_doc, st.fixed_dictionaries(
+        {}, optional={k: _doc for k in ("offset", "sensitivity", "misalignment", "hard_iron",
+                                        "soft_iron", "noise_std", "bias_track", "radius")}))
+              for s in ("gyr", "acc", "mag", "wheels")})
+
+
+def _dump(doc) -> str:
+    import yaml
+
+    return yaml.safe_dump(doc, sort_keys=False)
+
+
+@_fuzz
+@given(st.one_of(_CALIBRATION, _doc))
+def test_any_calibration_document_is_read_or_refused(doc):
+    import io
+
+    from fusecli.calibration.result import load_calibration
+
+    t0 = time.perf_counter()
+    with contextlib.suppress(FuseError):
+        load_calibration(io.StringIO(_dump(doc)))
+    assert time.perf_counter() - t0 < 3.0
+
+
+@_fuzz
+@given(st.one_of(st.fixed_dictionaries({"calibrate": _doc}), _doc))
+def test_any_calibrate_config_is_read_or_refused(tmp_path_factory, doc):
+    from fusecli.config import load_calibrate_config
+
+    p = tmp_path_factory.mktemp("cal") / "cal.yaml"
+    p.write_text(_dump(doc))
+    t0 = time.perf_counter()
+    with contextlib.suppress(FuseError):
+        load_calibrate_config(p)
+    assert time.perf_counter() - t0 < 3.0
+
+
+_small = st.one_of(_scalar, st.floats(0.001, 10), st.sampled_from([0.9, 0.99, 1, 5, "rts"]))
+_RUN_DOC = st.fixed_dictionaries(
+    {"model": st.fixed_dictionaries({"name": st.just("attitude")},
+                                    optional={"params": _doc}),
+     "sensors": st.one_of(st.fixed_dictionaries(
+         {"gyr": st.just({"role": "input"}),
+          "acc": st.dictionaries(st.sampled_from(["gate", "std", "gate_timeout", "stream"]),
+                                 _small, max_size=2)},
+         optional={"mag": st.dictionaries(st.sampled_from(["gate", "std", "stream"]), _small,
+                                          max_size=2)}), _doc)},
+    optional={"filter": st.one_of(st.dictionaries(
+        st.sampled_from(["smoother", "type", "gate"]),
+        st.sampled_from(["rts", "none", "ekf", "ukf", 0.5, None]), max_size=2), _doc),
+              "output": st.one_of(st.dictionaries(
+                  st.sampled_from(["rate", "frame", "tum", "csv"]),
+                  st.one_of(_small, st.sampled_from(["NED", "ENU", True, False])),
+                  max_size=2), _doc)})
+
+
+def _exit_0_or_2(r) -> None:
+    assert r.code in (0, 2), (r.code, r.err[-2000:])
+    if r.code == 2:
+        last = r.err.strip().splitlines()[-1]
+        assert last.startswith("fuse: ") and "Traceback" not in r.err, r.err
+        assert len(last) <= 2100
+
+
+@settings(max_examples=max(_N // 4, 5), deadline=None, suppress_health_check=list(HealthCheck))
+@given(st.one_of(_RUN_DOC, _doc), st.binary(max_size=40))
+def test_any_config_through_the_cli_exits_0_or_2(tmp_path_factory, doc, junk):
+    d = tmp_path_factory.mktemp("cli")
+    cfg = d / "c.yaml"
+    cfg.write_bytes(_dump(doc).encode() + (junk if junk[:1] == b"#" else b""))
+    t0 = time.perf_counter()
+    _exit_0_or_2(run_cli(["run", str(cfg), "--print-config"]))
+    _exit_0_or_2(run_cli(["calibrate", _phone(d), "--config", str(cfg), "-o", "-"]))
+    assert time.perf_counter() - t0 < 20.0
+
+
+#: a handful of full runs (the attitude kernel is compiled once, cached on disk)
+@settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck))
+@given(_RUN_DOC)
+def test_fuzzed_attitude_runs_exit_0_or_2_and_write_all_or_nothing(tmp_path_factory, doc):
+    d = tmp_path_factory.mktemp("run")
+    cfg = d / "c.yaml"
+    cfg.write_text(_dump(doc))
+    out = d / "o"
+    t0 = time.perf_counter()
+    r = run_cli(["run", str(cfg), _phone(d), "-o", str(out), "--no-rerun", "-q"])
+    _exit_0_or_2(r)
+    assert time.perf_counter() - t0 < 20.0
+    files = {p.name for p in out.iterdir()} if out.exists() else set()
+    assert not any(n.endswith((".part", ".old", ".tmp")) for n in files), files
+    if r.code == 2:
+        assert files == set(), files  # a refused run writes nothing
+    else:
+        assert {"report.json", "manifest.json"} <= files
