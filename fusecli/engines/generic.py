@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from fusecli.config import WHEEL_ODOMETRY_PARAMS, Config, SensorConfig
+from fusecli.engines import ground
 from fusecli.errors import ConfigError, ModelError
 from fusecli.log import SensorLog, Stream
 from fusecli.models.base import MotionModel, SensorModel
@@ -248,6 +249,9 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     work = SensorLog(dict(log.streams), list(log.sources))
     bindings = []
     names: list[str] = []
+    n_in = 0  # inputs fed so far: several input streams feed the model's inputs in order
+    axis_uses: list[tuple[str, str, str, str, str]] = []  # for the mounting check
+    init_streams: dict[str, Stream] = {}
     for name, sc in cfg.sensors.items():
         stream = log[sc.stream]
         if sc.role == "input":
@@ -262,13 +266,29 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
                     raise ConfigError(f"unknown input model {sc.model!r}", where=sc.at("model"),
                                       hint=f"valid: {', '.join(DERIVED_INPUTS)} (or none)")
                 cols = sc.components
-                bindings.append(SensorBinding(sc.stream, role="input", columns=cols))
+                ins = None
+                nu = len(motion.input_names)
+                if cols is not None and len(cols) < nu and n_in + len(cols) <= nu:
+                    ins = motion.input_names[n_in:n_in + len(cols)]
+                n_in += len(cols) if cols is not None else nu
+                for comp, inp in zip(cols or (), ins or (), strict=False):
+                    kind = ("vertical" if inp in ground.VERTICAL_INPUTS else "horizontal"
+                            if inp in ground.HORIZONTAL_INPUTS else None)
+                    if kind is not None:
+                        axis_uses.append((name, sc.stream, comp, kind, sc.at("components")))
+                bindings.append(SensorBinding(sc.stream, role="input", columns=cols,
+                                              inputs=ins))
             names.append(name)
             continue
+        msg_var = None
         if name == "gnss" or sc.stream == "gnss":
+            msg_var = ground.message_variances(stream, 3 if "alt" in stream.components else 2)
             stream = _gnss_to_enu(stream, report, sc)
             work.streams[sc.stream] = stream
         sensor = _sensor(name, sc, motion)
+        if sensor.name in ground.VERTICAL_SENSORS and sc.components:
+            axis_uses.append((name, sc.stream, sc.components[0], "vertical",
+                              sc.at("components")))
         comps: Any = sc.components
         if comps is not None:
             missing = [c for c in comps if c not in stream.components]
@@ -292,10 +312,17 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
             comps = list(stream.components[:k])  # positions x y (z): the first k axes
         gate = None if not sc.gate else 1.0 - sc.gate
         timeout = GATE_TIMEOUT_S if sc.gate_timeout is None else sc.gate_timeout
-        bindings.append(SensorBinding(sc.stream, role="measurement", sensor=sensor,
-                                      columns=None if comps is None else tuple(comps), gate=gate,
-                                      gate_timeout=timeout if gate is not None else None))
-        names.append(name)
+        init_streams[sc.stream] = stream
+        parts = [(sc.stream, sensor)]
+        if msg_var is not None:  # per-sample R from the fixes' own covariance (ground.py)
+            parts = _split_by_covariance(sc.stream, stream, sensor, msg_var, work, report)
+        for key, sens in parts:
+            bindings.append(SensorBinding(key, role="measurement", sensor=sens,
+                                          columns=None if comps is None else tuple(comps),
+                                          gate=gate,
+                                          gate_timeout=timeout if gate is not None else None))
+            names.append(name)
+    result_warnings = ground.check_mounting(axis_uses, log.streams)
     ukf = cfg.filter.ukf
     pf = cfg.filter.pf
     spec = FilterSpec(
@@ -312,8 +339,10 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         **({} if cfg.filter.memory_budget is None
            else {"memory_budget": cfg.filter.memory_budget}),
     )
-    x0, P0 = _initial(cfg, motion, work, {b.stream: work[b.stream] for b in bindings
-                                          if b.role == "measurement"})
+    result_warnings += ground.crop_to_inputs(
+        work.streams, [b.stream for b in bindings if b.role == "input"],
+        sorted({b.stream for b in bindings if b.role == "measurement"} | set(init_streams)))
+    x0, P0 = _initial(cfg, motion, work, {k: work[k] for k in init_streams})
     res = run_filter(work, motion, bindings, spec, x0, P0)
     x = res.x_smooth if res.x_smooth is not None else res.x
     P = res.P_smooth if res.P_smooth is not None else res.P
@@ -329,15 +358,19 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
 
         quat = state_orientation({n: x[:, i] for i, n in enumerate(motion.state_names)})
     sensors = {}
+    per_name: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {}
     for name, b in zip(names, bindings, strict=True):
         if b.role != "measurement":
             continue
         t, nis = res.nis_of(b.stream)
+        per_name.setdefault(name, []).append((t, nis, res.rejected(b.stream)))
         m = len(b.sensor.meas_names) if b.sensor is not None else 1
         from scipy.special import chdtri
 
         gate = float(chdtri(m, b.gate)) if b.gate else float("nan")
-        sensors[name] = SensorStats(name, t, nis, res.rejected(b.stream), gate, m)
+        t, nis, rej = (np.concatenate(a) for a in zip(*per_name[name], strict=True))
+        order = np.argsort(t, kind="stable")  # a stream split by covariance: one series
+        sensors[name] = SensorStats(name, t[order], nis[order], rej[order], gate, m)
     position = None
     for pos in POSITION_NAMES:
         if all(p in motion.state_names for p in pos):
@@ -363,7 +396,34 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     report.update({"gaps": len(res.gaps), "counts": res.counts,
                    "motion_model": motion.name, "states": list(motion.state_names)})
     result.report.update(report)
+    result.warnings.extend(result_warnings)
     return result
+
+
+def _split_by_covariance(key: str, stream: Stream, sensor: SensorModel, var: np.ndarray,
+                         work: SensorLog, report: dict[str, Any]
+                         ) -> list[tuple[str, SensorModel]]:
+    """One (stream key, sensor with that R) per group of equal message variances."""
+    import copy
+
+    m = len(sensor.meas_names)
+    gid, vals = ground.covariance_groups(var[:, :m])
+    parts = []
+    for k in range(-1, len(vals)):
+        sub = ground.split_stream(stream, gid, k)
+        if len(sub) == 0:
+            continue
+        sens = sensor
+        if k >= 0:
+            sens = copy.copy(sensor)
+            sens.R = np.diag(vals[k])
+        name = f"{key}#cov{k}" if k >= 0 else key if len(vals) == 0 else f"{key}#std"
+        work.streams[name] = sub
+        parts.append((name, sens))
+    report.setdefault("message_covariance", {})[key] = {
+        "fixes": int((gid >= 0).sum()), "without": int((gid < 0).sum()),
+        "groups": len(vals), "std_m": [[round(float(s), 4) for s in np.sqrt(v)] for v in vals]}
+    return parts
 
 
 def _state_std(motion: MotionModel, x: np.ndarray, err_std: np.ndarray,

@@ -16,10 +16,12 @@ Motion models (state order):
 * ``ct_body``    — ``psi curv`` (input ``vx``)
 * ``odometry``   — ``px py psi`` (inputs ``vx yaw_rate``)
 * ``vehicle_ct`` — ``px py v h omega bgz kl kr`` (ct_polar + gyro z bias + rear radius scales)
+* ``planar_ins`` — ``px py v h theta b_gy b_gz`` (inputs ``a_x omega_x omega_y omega_z``: IMU)
+* ``robot_ct``   — ``px py v h omega bgz kv kw`` (ct_polar + gyro z bias + odometry scales)
 
 Sensor models: ``accelerometer``, ``gyroscope``, ``magnetometer``, ``gnss_position``,
 ``wheel_virtual_speed``, ``wheel_virtual_yaw_rate``, ``curvature``, ``quaternion_norm``,
-``rear_wheel_speeds``, ``yaw_rate_gyro``.
+``rear_wheel_speeds``, ``yaw_rate_gyro``, ``odometry_twist``.
 """
 
 from __future__ import annotations
@@ -36,11 +38,14 @@ from fusecli.models.motion.coordinated_turn import CtBody, CtCartesian, CtPolar
 from fusecli.models.motion.euler import Euler
 from fusecli.models.motion.kinematics import Kinematic, Yaw
 from fusecli.models.motion.odometry import Odometry
+from fusecli.models.motion.planar_ins import PlanarIns
 from fusecli.models.motion.quaternion import Quaternion, QuaternionDoubleIntegrated
 from fusecli.models.motion.rigid_body import RigidBody
+from fusecli.models.motion.robot import RobotCt
 from fusecli.models.motion.vehicle import VehicleCt
 from fusecli.models.sensors.gnss import GnssPosition
 from fusecli.models.sensors.inertial import Accelerometer, Gyroscope, Magnetometer, QuaternionNorm
+from fusecli.models.sensors.odometry_twist import OdometryTwist
 from fusecli.models.sensors.vehicle import RearWheelSpeeds, YawRateGyro
 from fusecli.models.sensors.wheels import Curvature, WheelVirtualSpeed, WheelVirtualYawRate
 
@@ -104,6 +109,8 @@ MODELS: dict[str, ModelSpec] = {
                                        QuaternionNorm)),
         _spec(VehicleCt, "motion"),
         *(_spec(c, "sensor") for c in (RearWheelSpeeds, YawRateGyro)),
+        *(_spec(c, "motion") for c in (PlanarIns, RobotCt)),
+        _spec(OdometryTwist, "sensor"),
     ]
 }
 

@@ -11,8 +11,10 @@ import pytest
 from tests.conftest import REPO
 from tests.helpers import run_cli
 
+# configs for a shared real log (no simulated sample): tested below on that log
+SHARED_CONFIGS = ("robot.yaml", "car_ins.yaml")
 CONFIGS = sorted(p.name for p in (REPO / "configs").glob("*.yaml")
-                 if not p.name.startswith("calibrate_"))
+                 if not p.name.startswith("calibrate_") and p.name not in SHARED_CONFIGS)
 # config → (sample log, evaluate options, bounds on the score)
 CASES = {
     # The attitude defaults are chosen on real recordings with optical truth (issue 10); this
@@ -38,6 +40,8 @@ CASES = {
 
 def test_every_config_has_a_case():
     assert set(CONFIGS) <= set(CASES), set(CONFIGS) - set(CASES)
+    shipped = {p.name for p in (REPO / "configs").glob("*.yaml")}
+    assert set(SHARED_CONFIGS) <= shipped
 
 
 def _sfapp_copy(tmp: Path) -> Path:
@@ -75,3 +79,75 @@ def test_config_runs_on_sample(config, tmp_path):
     score = json.loads(r.out)
     for key, bound in bounds.items():
         assert score[key] is not None and score[key] < bound, (config, key, score[key])
+
+
+# ---------------------------------------------------------------- configs on shared real logs
+
+
+def test_robot_on_the_husky_log(shared_data, tmp_path):
+    """robot.yaml on the Husky MCAP (no truth): the GNSS residuals with the fixes' own
+    covariance as R are χ²-like (measured NIS mean 2.84, 23 of 989 rejected), the odometry's
+    turn-rate scale is learnt (kw 0.75: skid steering) and the fused drive's end-to-start
+    vector agrees with the GNSS's (13.5 m apart) to 4.3 m; without the mapping's axes the
+    gyro z axis is refused as horizontal."""
+    log = shared_data / "husky_mcap"
+    out = tmp_path / "out"
+    r = run_cli(["run", str(REPO / "configs" / "robot.yaml"), str(log), "-i",
+                 str(REPO / "configs" / "inputs" / "husky.yaml"), "-o", str(out),
+                 "--no-rerun", "-q"])
+    assert r.code == 0, r.err
+    rep = json.loads((out / "report.json").read_text())
+    g = rep["sensors"]["gnss"]
+    assert 1.5 < g["nis_mean_accepted"] < 3.5 and g["rejected_fraction"] < 0.05, g
+    assert rep["message_covariance"]["gnss"]["fixes"] == 989
+    data = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    assert 0.6 < data["kw"][-1] < 0.9 and 0.95 < data["kv"][-1] < 1.1
+    from fusecli.io import read_log
+
+    fixes = read_log([log], REPO / "configs" / "inputs" / "husky.yaml")["gnss"]
+    from fusecli.models.sensors.gnss import LocalENU
+
+    ref = rep["enu_reference"]
+    enu = LocalENU(ref["lat_deg"], ref["lon_deg"], ref["alt_m"]).to_enu(
+        fixes.column("lat"), fixes.column("lon"), fixes.column("alt"))[:, :2]
+    closure_gnss = enu[-5:].mean(axis=0) - enu[:5].mean(axis=0)
+    est = np.column_stack([np.interp(fixes.t_ns * 1e-9, data["t"], data[c]) for c in ("px",
+                                                                                     "py")])
+    closure = est[-5:].mean(axis=0) - est[:5].mean(axis=0)
+    assert np.linalg.norm(closure - closure_gnss) < 6.0
+    bad = run_cli(["run", str(REPO / "configs" / "robot.yaml"), str(log), "-o",
+                   str(tmp_path / "bad"), "--no-rerun", "-q"])
+    assert bad.code == 2 and "gyr z is horizontal in this log" in bad.err, bad.err
+    assert "gravity on +y" in bad.err
+
+
+def test_car_ins_outage_on_the_highway_log(shared_data, tmp_path):
+    """car_ins.yaml with GNSS withheld for 240–270 s: the forward filter ends the outage
+    within 3 % of the 498 m driven (measured 8.2 m = 1.6 %; constant velocity from the last
+    two fixes: 385 m); the mounting is reported (acc x tilted, gyr z off vertical)."""
+    from fusecli.io import read_log
+    from fusecli.io.csv_writer import write_canonical_csv
+    from fusecli.log import SensorLog, Stream
+
+    mapping = REPO / "configs" / "inputs" / "car_imu_gps.yaml"
+    log = read_log([shared_data / "car_imu_gps"], mapping)
+    g = log["gnss"]
+    keep = (g.t_ns <= 240e9) | (g.t_ns > 270e9)
+    streams = dict(log.streams)
+    streams["gnss"] = Stream(g.t_ns[keep], g.values[keep], g.components, g.unit, g.frame)
+    cut = tmp_path / "car_cut.csv"
+    write_canonical_csv(SensorLog(streams, []), cut)
+    out = tmp_path / "out"
+    r = run_cli(["run", str(REPO / "configs" / "car_ins.yaml"), str(cut), "-o", str(out),
+                 "--no-rerun", "--set", "filter.smoother=none"])
+    assert r.code == 0, r.err
+    assert "acc x is tilted" in r.err and "gyr z is" in r.err and "from vertical" in r.err
+    data = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    k = int(np.argmin(np.abs(data["t"] - 270.0)))
+    end = g.values[np.flatnonzero(g.t_ns == int(270e9))[0], :2]
+    err = float(np.hypot(data["px"][k] - end[0], data["py"][k] - end[1]))
+    inside = g.values[(g.t_ns >= 240e9) & (g.t_ns <= 270e9), :2]
+    driven = float(np.sum(np.linalg.norm(np.diff(inside, axis=0), axis=1)))
+    assert driven == pytest.approx(498.4, abs=1.0)
+    assert err < 0.03 * driven, err
+    assert np.degrees(data["theta"][k]) == pytest.approx(-6.4, abs=2.0)  # nose-up mounting

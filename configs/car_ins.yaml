@@ -1,0 +1,32 @@
+# Car IMU + GNSS (../shared/data/car_imu_gps/, mapping configs/inputs/car_imu_gps.yaml):
+# planar inertial navigation (planar_ins: px py v h theta b_gy b_gz) driven by the IMU (inputs:
+# the forward acceleration acc x and the three gyro axes), the pitch θ and the gyro biases as
+# states, GNSS positions (local X/Y in metres) as measurements. θ carries gravity's share along
+# the forward axis (mounting pitch + road grade), followed through outages by the pitch gyro;
+# the yaw rate is the gyro's rate about the world's up axis. The process noise is the IMU's
+# own noise, measured on this log (std of first differences / √2 at 100 Hz, vibration
+# included): acc x 0.39 m/s², gyr y 0.028, gyr z 0.031 rad/s per sample → densities
+# 0.039 m/s²/√Hz, 0.0028 and 0.0031 rad/s/√Hz; the gyro biases drift slowly (1e-4 rad/s/√s).
+# The GNSS white noise is ~0.2–0.3 m (third differences of the fixes); 1 m covers its slower
+# errors.
+# Mounting (measured on this log): x forward (acc x follows the GPS speed's rate), y left (acc
+# y follows v·ω), z up, pitched nose-up 6.4° (acc x reads +1.1 m/s² = g sin 6.4° on average,
+# gyr x sees 0.10·ω in turns, gyr z 0.994·ω); no roll (mean acc y is the mean v·ω).
+#   fuse run configs/car_ins.yaml ../shared/data/car_imu_gps -i configs/inputs/car_imu_gps.yaml -o out/
+model:
+  name: planar_ins
+  params: {acc_noise: 0.039, gyro_noise: 0.0031, pitch_gyro_noise: 0.0028,
+           gyro_bias_rw: 1.0e-4}
+sensors:
+  acc: {role: input, components: [x]}            # → a_x
+  gyr: {role: input, components: [x, y, z]}      # → omega_x, omega_y, omega_z
+  gnss:
+    model: gnss_position
+    std: 1.0
+    gate: 0.9999
+    params: {dim: 2}
+filter:
+  type: ekf
+  smoother: rts
+  init:
+    std: {px: 2, py: 2, v: 10, theta: 0.2, b_gy: 0.01, b_gz: 0.02}
