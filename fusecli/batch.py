@@ -243,7 +243,7 @@ def report_fields(report: dict[str, Any]) -> dict[str, Any]:
         "samples": report.get("samples"),
         "duration_s": (span[1] - span[0]) if isinstance(span, list) and len(span) == 2
         else None,
-        "wall_s": sum(float(v) for v in timings.values() if isinstance(v, int | float)),
+        "wall_s": sum(float(timings.get(k) or 0.0) for k in _STAGES),
         "rests": len(rests),
         "rest_s": sum(b - a for a, b in rests),
         "warnings": len(report.get("warnings") or []),
@@ -254,6 +254,8 @@ def report_fields(report: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+#: the top-level stages of report.json's timings (their sub-steps are inside write_s …)
+_STAGES = ("read_s", "calibration_s", "estimation_s", "write_s")
 _TRUTH_KEYS = ("attitude_total_deg", "attitude_heading_deg", "attitude_inclination_deg",
                "position_rmse_m", "position_final_m", "position_max_m")
 
@@ -305,14 +307,61 @@ class BatchOutcome:
         return [r for r in self.rows if r.get("status") == "failed"]
 
 
-def warm_worker() -> str:
-    """Import the pipeline in a worker (numba's compiled kernels then load from its file cache
-    on the first log) so the first task does not pay the imports; returns the worker's pid."""
+def warm_worker(job: Job | None = None, seconds: float = 3.0) -> float:
+    """Load the pipeline in a worker and, given a job, run it on the first seconds of its log
+    into a temporary folder: numba compiles the kernels (or loads them from its file cache)
+    and every writer makes its first call. Returns the seconds it took; a log that cannot be
+    read or run here is left to its task to report."""
+    t0 = time.perf_counter()
     import fusecli.api
     import fusecli.engines
-    import fusecli.io.rerun_writer  # noqa: F401 - loaded for the first log's writing
+    import fusecli.io.rerun_writer  # loaded for the first log's writing
 
-    return str(os.getpid())
+    if job is None:
+        return time.perf_counter() - t0
+    with contextlib.suppress(Exception):
+        from fusecli.config import load_config, load_input_mapping
+        from fusecli.io import read_log
+        from fusecli.log import SensorLog
+
+        cfg = load_config(job.config, list(job.overrides))
+        mapping = load_input_mapping(job.mapping) if job.mapping else None
+        log = read_log([job.log], mapping if mapping is not None else cfg.input)
+        t_end = log.t_start_ns + int(seconds * 1e9)
+        head = SensorLog(sources=list(log.sources), meta=dict(log.meta))
+        for name, st in log.items():
+            n = int(st.t_ns.searchsorted(t_end))
+            if n:
+                head.streams[name] = st.replace(t_ns=st.t_ns[:n], values=st.values[:n])
+        res = fusecli.api.run(cfg, head, calibration=job.calibration)
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="fuse-warm-") as tmp:
+            res.write(tmp, rerun=job.rerun)  # every writer's first call (kernels, imports)
+    return time.perf_counter() - t0
+
+
+def warm_cluster(client: Any, job: Job | None) -> float:
+    """Warm every worker process: first one per host (it compiles when numba's cache is cold
+    and saves it), then the others at once (they load that cache); workers sharing a process
+    (threads) are warmed once, and not at all in this process. Returns the seconds taken."""
+    t0 = time.perf_counter()
+    workers = client.scheduler_info().get("workers", {})
+    pids = client.run(os.getpid)
+    procs: dict[tuple[str, Any], str] = {}
+    for addr, info in workers.items():
+        if pids.get(addr) == os.getpid():
+            continue  # a thread of this process: its first task warms what it shares with us
+        procs.setdefault((str(info.get("host", addr)), pids.get(addr, addr)), addr)
+    lead: dict[str, str] = {}
+    for (host, _pid), addr in procs.items():
+        lead.setdefault(host, addr)
+    rest = [a for a in procs.values() if a not in lead.values()]
+    if lead:
+        client.run(warm_worker, job, workers=list(lead.values()))
+    if rest:
+        client.run(warm_worker, job, workers=rest)
+    return time.perf_counter() - t0
 
 
 def run_batch(client: Any, jobs: Sequence[Job],

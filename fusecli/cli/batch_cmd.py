@@ -119,13 +119,14 @@ def _run(jobs: list[Any], workers: int | None, scheduler: str | None,
 
 def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
                 progress: _Progress | None) -> Any:
-    from fusecli.batch import local_client, run_batch, warm_worker
+    from fusecli.batch import local_client, run_batch, warm_cluster
 
     if all(j.up_to_date for j in jobs):
         return run_batch(None, jobs, progress)
+    first = next(j for j in jobs if not j.up_to_date)
     if scheduler is None:
         with local_client(workers) as client:
-            client.run(warm_worker)
+            warm_cluster(client, first)
             return run_batch(client, jobs, progress)
     import distributed
 
@@ -137,7 +138,7 @@ def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
                           hint="start one with `dask scheduler` (and `dask worker ADDRESS` "
                                "on each node), or drop --scheduler") from None
     with client:
-        client.run(warm_worker)
+        warm_cluster(client, first)
         return run_batch(client, jobs, progress)
 
 

@@ -117,23 +117,21 @@ def test_batch_fails_alone_matches_fuse_run_and_resumes(tmp_path, logs, threads_
     assert rows["a/phone.csv"]["status"] == rows["b/phone.csv"]["status"] == "ok"
     assert (out / "a" / "phone" / "trajectory.tum").is_file()
 
-    # other --set values are another command: redone; --force redoes everything
+    # other --set values are another command: redone (and all good: exit 0; -q: one line)
     os.utime(log_b, None)
     r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), str(log_b), "-o", str(out),
-                 "--no-rerun", "--force", "-q"])
+                 "--no-rerun", "-q", "--set", "filter.smoother=none"])
     assert r.code == 0, r.err
-    assert r.err.count("\n") == 1  # -q: only the final line
+    assert r.err.count("\n") == 1, r.err  # -q: only the final line
     assert {row["status"] for row in _rows(out).values()} == {"ok"}
-
-
-def test_all_good_logs_exit_0(tmp_path, logs, threads_cluster):
-    r = run_cli(["batch", AHRS, str(logs / "a" / "phone.csv"), str(logs / "b" / "phone.csv"),
-                 "-o", str(tmp_path / "o"), "--no-rerun", "--set", "filter.smoother=none"])
-    assert r.code == 0, r.err
-    rows = list(_rows(tmp_path / "o").values())
-    assert [row["status"] for row in rows] == ["ok", "ok"]
-    report = json.loads((tmp_path / "o" / "a" / "phone" / "report.json").read_text())
+    report = json.loads((out / "a" / "phone" / "report.json").read_text())
     assert report["filter"]["smoother"] == "none"
+    # --force: nothing counts as up to date
+    both = [str(logs / "a" / "phone.csv"), str(log_b)]
+    kw = {"overrides": ["filter.smoother=none"], "rerun": False}
+    assert [j.up_to_date for j in batch.plan_jobs(AHRS, both, str(out), **kw)[0]] == [True] * 2
+    assert [j.up_to_date for j in batch.plan_jobs(AHRS, both, str(out), force=True, **kw)[0]
+            ] == [False] * 2
 
 
 def test_user_errors_before_any_work(tmp_path, logs):
