@@ -23,7 +23,7 @@ Run config sections (all optional except ``model``; defaults make short configs 
                   memory_budget: bytes or "512 MB" (RAM of the generic RTS smoother's pass)
     output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
                   recording's time series), tum: true, csv: true, covariance: diag|full,
-                  mcap: true (trajectory.mcap), mcap_rate: 50|null Hz, mcap_inputs: false,
+                  mcap: true (trajectory.mcap), mcap_rate: 20|null Hz, mcap_inputs: false,
                   mcap_frame_id: map, mcap_child_frame_id: base_link
 
 A calibrate config (``fuse calibrate --config``) has the sections ``calibrate`` and ``input``.
@@ -119,8 +119,8 @@ SCHEMA: dict[str, dict[str, str]] = {
                "tum": "write trajectory.tum", "csv": "write trajectory.csv",
                "covariance": "diag or full covariance per output row",
                "mcap": "write trajectory.mcap (ROS 2 Odometry, /tf, NavSatFix)",
-               "mcap_rate": "Odometry and /tf rate of trajectory.mcap [Hz] (null: every "
-                            "estimate)",
+               "mcap_rate": "Odometry and /tf rate of trajectory.mcap [Hz] (default 20; "
+                            "null: every estimate)",
                "mcap_inputs": "copy the log's streams into trajectory.mcap",
                "mcap_frame_id": "world frame id in trajectory.mcap",
                "mcap_child_frame_id": "body frame id in trajectory.mcap"},
@@ -167,7 +167,7 @@ DEFAULTS: dict[str, Any] = {
     "filter": {"type": "ekf", "smoother": "none", "max_dt": 1.0, "init": {},
                "attitude": "multiplicative", "ukf": {}, "pf": {}},
     "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": None, "tum": True,
-               "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 50.0,
+               "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 20.0,
                "mcap_inputs": False, "mcap_frame_id": "map",
                "mcap_child_frame_id": "base_link"},
 }
@@ -523,7 +523,7 @@ class OutputConfig:
     csv: bool = True
     covariance: str = "diag"
     mcap: bool = True  # trajectory.mcap (fusecli.io.trajectory_mcap)
-    mcap_rate: float | None = 50.0  # Odometry and /tf rate [Hz]; None: every estimate
+    mcap_rate: float | None = 20.0  # Odometry and /tf rate [Hz]; None: every estimate
     mcap_inputs: bool = False
     mcap_frame_id: str = "map"
     mcap_child_frame_id: str = "base_link"
