@@ -47,6 +47,7 @@ class Job:
     rerun: bool = True
     truth: str | None = None
     up_to_date: bool = False
+    shown: str = ""  #: the log as the user named it (the paths above are absolute)
 
     @property
     def command(self) -> str:
@@ -167,10 +168,16 @@ def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
                          where="fuse batch",
                          hint="name log files or quoted globs, e.g. 'logs/**/*.mcap'")
     jobs = []
+
+    def absolute(p: str | None) -> str | None:
+        return None if p is None else os.path.abspath(p)
+
+    # absolute paths: a worker's current folder is not ours (a remote cluster's never is)
     for log, name in zip(logs, output_names(logs), strict=True):
-        job = Job(log=log, outdir=str(Path(outroot) / name), config=config,
-                  overrides=tuple(overrides), mapping=mapping, calibration=calibration,
-                  rerun=rerun, truth=truth_beside(log))
+        job = Job(log=os.path.abspath(log), outdir=os.path.abspath(Path(outroot) / name),
+                  config=os.path.abspath(config), overrides=tuple(overrides),
+                  mapping=absolute(mapping), calibration=absolute(calibration), rerun=rerun,
+                  truth=absolute(truth_beside(log)), shown=log)
         job.up_to_date = not force and is_up_to_date(job)
         jobs.append(job)
     return jobs, notes
@@ -185,7 +192,7 @@ _EVAL_LOCK = threading.Lock()  # ``fuse evaluate`` prints: one capture at a time
 def run_job(job: Job) -> dict[str, Any]:
     """Run one log as ``fuse run`` would and return its summary row (never raises)."""
     t0 = time.perf_counter()
-    row: dict[str, Any] = {"log": job.log, "output": job.outdir}
+    row: dict[str, Any] = {"log": job.shown or job.log, "output": job.outdir}
     try:
         from fusecli.api import run
         from fusecli.config import load_config
@@ -223,7 +230,8 @@ def run_job(job: Job) -> dict[str, Any]:
 
 def skipped_row(job: Job) -> dict[str, Any]:
     """The row of a log whose outputs are up to date, from the report.json already there."""
-    row: dict[str, Any] = {"log": job.log, "output": job.outdir, "status": "skipped"}
+    row: dict[str, Any] = {"log": job.shown or job.log, "output": job.outdir,
+                           "status": "skipped"}
     try:
         report = json.loads((Path(job.outdir) / "report.json").read_text())
     except (OSError, ValueError) as err:
@@ -397,7 +405,8 @@ def run_batch(client: Any, jobs: Sequence[Job],
         try:
             row = fut.result()
         except Exception as err:  # the task never returned: its worker died, or cancelled
-            row = {"log": jobs[i].log, "output": jobs[i].outdir, "status": "failed",
+            row = {"log": jobs[i].shown or jobs[i].log, "output": jobs[i].outdir,
+                   "status": "failed",
                    "error": f"the worker running it was lost ({type(err).__name__}: "
                             f"{str(err)[:160]}); out of memory?"}
         rows[i] = row

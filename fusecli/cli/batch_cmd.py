@@ -80,7 +80,7 @@ def command(config: str, logs: tuple[str, ...], outroot: str | None, mapping: st
                             calibration=calibration, rerun=not no_rerun, force=force)
     for note in notes:
         click.echo(f"fuse: warning: {note}", err=True)
-    show = not quiet and sys.stderr.isatty()
+    show = not quiet and _stderr_is_terminal()
     fresh = sum(not j.up_to_date for j in jobs)
     if not quiet:
         click.echo(f"fuse: batch of {len(jobs)} logs ({len(jobs) - fresh} up to date) → "
@@ -140,6 +140,14 @@ def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
     with client:
         warm_cluster(client, first)
         return run_batch(client, jobs, progress)
+
+
+def _stderr_is_terminal() -> bool:
+    """Whether stderr is an interactive terminal (a closed or replaced stream is not)."""
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):
+        return False
 
 
 class _Progress:

@@ -134,6 +134,18 @@ def test_batch_fails_alone_matches_fuse_run_and_resumes(tmp_path, logs, threads_
             ] == [False] * 2
 
 
+def test_progress_on_a_terminal_only(tmp_path, logs, threads_cluster, monkeypatch):
+    from fusecli.cli import batch_cmd
+
+    monkeypatch.setattr(batch_cmd, "_stderr_is_terminal", lambda: True)
+    args = [str(logs / "a" / "phone.csv"), "-o", str(tmp_path / "o"), "--no-rerun"]
+    r = run_cli(["batch", AHRS, *args])
+    assert r.code == 0, r.err
+    assert "\rfuse: 1/1 logs" in r.err
+    r = run_cli(["batch", AHRS, *args, "--force", "-q"])  # -q: none on a terminal either
+    assert r.code == 0 and "\r" not in r.err and "1/1 logs" not in r.err
+
+
 def test_user_errors_before_any_work(tmp_path, logs):
     assert "no output folder" in run_cli(["batch", AHRS, str(logs / "a" / "phone.csv")]).err
     r = run_cli(["batch", AHRS, str(logs / "nothing*.csv"), "-o", str(tmp_path / "o")])
