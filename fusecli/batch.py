@@ -468,13 +468,22 @@ def _cell(v: Any) -> Any:
 @contextlib.contextmanager
 def local_client(workers: int | None = None, *, processes: bool = True) -> Iterator[Any]:
     """A ``dask.distributed`` Client on a LocalCluster: ``workers`` single-threaded worker
-    processes (default: one per core), no dashboard, quiet logs."""
+    processes (default: one per core), no dashboard, quiet logs.
+
+    A worker gets one log at a time (``worker-saturation`` 1: no log queued behind a running
+    one), and a log whose worker dies is retried once on another (``allowed-failures`` 1),
+    then its row fails: a log that kills its process (out of memory) costs two workers'
+    restarts, not four, and takes no other log down with it.
+    """
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.scheduler.worker-saturation": 1.0}), \
+            LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
+                         dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
             Client(cluster) as client:
         yield client
