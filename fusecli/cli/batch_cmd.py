@@ -125,7 +125,10 @@ def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
         return run_batch(None, jobs, progress)
     first = next(j for j in jobs if not j.up_to_date)
     if scheduler is None:
-        with local_client(workers) as client:
+        import os
+
+        fresh = sum(not j.up_to_date for j in jobs)  # no idle worker processes
+        with local_client(min(workers or os.cpu_count() or 1, fresh)) as client:
             warm_cluster(client, first)
             return run_batch(client, jobs, progress)
     import distributed
