@@ -87,7 +87,7 @@ def command(config: str, logs: tuple[str, ...], outroot: str | None, mapping: st
                    f"{outroot}", err=True)
     outcome = _run(jobs, workers, scheduler, _Progress() if show else None)
     meta = {"config": config, "set": list(overrides), "scheduler": scheduler or "local",
-            "workers": outcome_workers(workers, scheduler)}
+            "workers": outcome_workers(workers, scheduler, fresh)}
     csv_path, _ = write_summary(outroot, outcome, meta=meta)
     for row in outcome.failed:
         click.echo(f"fuse: failed: {row['log']}: {row.get('error')}", err=True)
@@ -100,11 +100,11 @@ def command(config: str, logs: tuple[str, ...], outroot: str | None, mapping: st
         sys.exit(2)
 
 
-def outcome_workers(workers: int | None, scheduler: str | None) -> int | None:
-    """The number of local workers (None for an external scheduler)."""
+def outcome_workers(workers: int | None, scheduler: str | None, fresh: int) -> int | None:
+    """The number of local worker processes started (None for an external scheduler)."""
     import os
 
-    return None if scheduler else (workers or os.cpu_count() or 1)
+    return None if scheduler else min(workers or os.cpu_count() or 1, fresh)
 
 
 def _run(jobs: list[Any], workers: int | None, scheduler: str | None,
@@ -125,10 +125,8 @@ def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
         return run_batch(None, jobs, progress)
     first = next(j for j in jobs if not j.up_to_date)
     if scheduler is None:
-        import os
-
-        fresh = sum(not j.up_to_date for j in jobs)  # no idle worker processes
-        with local_client(min(workers or os.cpu_count() or 1, fresh)) as client:
+        n = outcome_workers(workers, None, sum(not j.up_to_date for j in jobs))
+        with local_client(n) as client:  # no idle worker processes
             warm_cluster(client, first)
             return run_batch(client, jobs, progress)
     import distributed
