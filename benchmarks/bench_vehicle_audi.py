@@ -1,12 +1,13 @@
 """Vehicle accuracy on the real Audi drive: GNSS for the first 60 % of the drive, then an outage.
 
-Runs ``configs/vehicle.yaml`` (vehicle_ct: coordinated turn + gyro bias + rear radius scale
-states, rear wheel speeds + GNSS; the drive has no gyro) on
-``../shared/data/audi_odometry/drive1.csv`` with the GNSS fixes after 60 % of the drive
-removed, and prints the distance to the (held-back) GPS track at the end of the outage and
-over it — next to plain dead reckoning with the nominal radius, started from the same state.
+Runs a vehicle config (default ``configs/vehicle.yaml``: ``vehicle_4w``, all four wheel speeds
++ gated GNSS; the drive has no gyro) on ``../shared/data/audi_odometry/drive1.csv`` with the
+GNSS fixes after ``--fraction`` of the drive removed, and prints the distance to the held-back
+GPS track after 20, 40 and 60 s of outage and at its end, as metres and as % of the distance
+driven in the outage (integrated wheel speeds) — next to dead reckoning from the filter's
+state at the cut with the rear wheels and nominal radii.
 
-    python benchmarks/bench_vehicle_audi.py [--fraction 0.6]
+    python benchmarks/bench_vehicle_audi.py [--fraction 0.6] [--config CFG] [--set key=value]
 """
 
 from __future__ import annotations
@@ -19,10 +20,25 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data" / "audi_odometry" / "drive1.csv"
+NOMINAL_RADIUS = 0.31
+REAR_TRACK = 1.62
+MARKS_S = (0.0, 20.0, 40.0, 60.0)
 
 
-def outage_errors(fraction: float = 0.6, smoother: str = "none") -> dict[str, float]:
-    """Run vehicle.yaml with GNSS cut at ``fraction``; errors against the held-back fixes."""
+def _dead_reckoning(t: np.ndarray, rl: np.ndarray, rr: np.ndarray, p0: np.ndarray,
+                    h0: float) -> np.ndarray:
+    """Rear-wheel odometry (nominal radius) from p0, h0 at t[0]: positions (n, 2)."""
+    v = NOMINAL_RADIUS * (rl + rr) / 2
+    om = NOMINAL_RADIUS * (rr - rl) / REAR_TRACK
+    dt = np.diff(t, prepend=t[0])
+    h = h0 + np.cumsum(om * dt)
+    step = np.column_stack([v * np.cos(h) * dt, v * np.sin(h) * dt])
+    return p0 + np.cumsum(step, axis=0)
+
+
+def outage_errors(fraction: float = 0.6, smoother: str = "none",
+                  config: Path | None = None, overrides: tuple[str, ...] = ()) -> dict:
+    """Run a vehicle config with GNSS cut at ``fraction``; errors against the held-back fixes."""
     from fusecli.config import load_config
     from fusecli.io import read_log
     from fusecli.io.csv_writer import write_canonical_csv
@@ -38,31 +54,70 @@ def outage_errors(fraction: float = 0.6, smoother: str = "none") -> dict[str, fl
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "drive_cut.csv"
         write_canonical_csv(log, path)
-        cfg = load_config(REPO / "configs" / "vehicle.yaml", [f"filter.smoother={smoother}"])
+        cfg = load_config(config or REPO / "configs" / "vehicle.yaml",
+                          [f"filter.smoother={smoother}", *overrides])
         res = run(cfg, [str(path)])
     ref = res.report["enu_reference"]
     enu = LocalENU(ref["lat_deg"], ref["lon_deg"], ref["alt_m"]).to_enu(
         held.column("lat"), held.column("lon"), np.zeros(len(held)))[:, :2]
     est = np.column_stack([np.interp(held.t_ns, res.t_ns, res.position[:, j]) for j in (0, 1)])
     err = np.linalg.norm(est - enu, axis=1)
-    kl = res.column("kl")[-1]
-    kr = res.column("kr")[-1]
-    return {"outage_s": (t1 - t_cut) * 1e-9, "final_m": float(err[-1]), "max_m": float(err.max()),
-            "rms_m": float(np.sqrt(np.mean(err**2))), "kl": float(kl), "kr": float(kr),
-            "fixes_held_back": len(held)}
+    # distance driven in the outage and dead reckoning from the filter's state at the cut
+    wheels = log["wheels"].between(t_cut, t1 + 1)
+    tw = (wheels.t_ns - t_cut) * 1e-9
+    speeds = np.column_stack([wheels.column(c) for c in ("fl", "fr", "rl", "rr")])
+    dist = np.concatenate([[0.0], np.cumsum(np.diff(tw) * NOMINAL_RADIUS
+                                            * speeds[1:].mean(axis=1))])
+    k = int(np.searchsorted(res.t_ns, t_cut))
+    h_col = res.column("h")
+    dr = _dead_reckoning(tw, wheels.column("rl"), wheels.column("rr"), res.position[k, :2],
+                         float(h_col[k]))
+    dr_at = np.column_stack([np.interp(held.t_ns, wheels.t_ns, dr[:, j]) for j in (0, 1)])
+    err_dr = np.linalg.norm(dr_at - enu, axis=1)
+    th = (held.t_ns - t_cut) * 1e-9
+    out = {"outage_s": (t1 - t_cut) * 1e-9, "distance_m": float(dist[-1]),
+           "fixes_held_back": len(held), "final_m": float(err[-1]),
+           "max_m": float(err.max()), "rms_m": float(np.sqrt(np.mean(err**2))),
+           "dr_final_m": float(err_dr[-1]), "marks": {}}
+    for s in (*MARKS_S, th[-1]):
+        j = int(np.argmin(np.abs(th - s)))
+        d = float(np.interp(th[j], tw, dist))
+        out["marks"][float(th[j])] = (float(err[j]), d, float(err_dr[j]))
+    scales = [n for n in ("kfl", "kfr", "krl", "krr", "kl", "kr") if n in res.state_names]
+    out["scales"] = {n: float(res.column(n)[k]) for n in scales}
+    gn = res.sensors.get("gnss")
+    if gn is not None:
+        out["gnss_rejected"] = int(np.sum(gn.rejected))
+        out["gnss_updates"] = len(gn.t_ns)
+    out["nis_mean"] = {n: (float(np.nanmean(st.nis)), st.dof) for n, st in res.sensors.items()}
+    return out
 
 
 def main() -> None:
     """Print the outage errors."""
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--fraction", type=float, default=0.6)
+    ap.add_argument("--config", type=Path, default=None)
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    r = outage_errors(args.fraction)
+    r = outage_errors(args.fraction, config=args.config, overrides=tuple(args.overrides))
+    name = (args.config or Path("configs/vehicle.yaml")).name
     print(f"Audi drive1, GNSS for the first {100 * args.fraction:.0f} %, then a "
-          f"{r['outage_s']:.0f} s outage ({r['fixes_held_back']} fixes held back):")
-    print(f"  vehicle.yaml (EKF): error at the end of the outage {r['final_m']:.1f} m, max "
-          f"{r['max_m']:.1f} m, RMS {r['rms_m']:.1f} m; radius scales kl {r['kl']:.5f}, "
-          f"kr {r['kr']:.5f}")
+          f"{r['outage_s']:.0f} s outage ({r['fixes_held_back']} fixes held back, "
+          f"{r['distance_m']:.0f} m driven):")
+    print(f"  {name}: scales at the cut " + ", ".join(f"{k} {v:.5f}"
+                                                     for k, v in r["scales"].items()))
+    if "gnss_updates" in r:
+        print(f"  GNSS updates {r['gnss_updates']}, rejected by the gate {r['gnss_rejected']}")
+    print("  NIS mean (expected: the dof) " + ", ".join(
+        f"{n} {m:.2f} (dof {d})" for n, (m, d) in r["nis_mean"].items()))
+    print("  after outage [s]   distance [m]   fuse error [m] (% of distance)   "
+          "rear-wheel DR, nominal radii [m]")
+    for s, (e, d, edr) in r["marks"].items():
+        pct = 100 * e / d if d > 0 else float("nan")
+        print(f"  {s:14.0f}   {d:12.0f}   {e:14.1f} ({pct:5.2f} %)            {edr:10.1f}")
+    print(f"  over the outage: max {r['max_m']:.1f} m, RMS {r['rms_m']:.1f} m")
 
 
 if __name__ == "__main__":

@@ -1,33 +1,50 @@
-# Vehicle: coordinated turn (polar velocity) with the gyro z bias and the rear wheels' radius
-# scale factors as states (vehicle_ct: px py v h omega bgz kl kr), so the radii are estimated
-# online. Measurements: the rear wheels' angular speeds (rl, rr — the raw wheel speeds rather
-# than the virtual vₓ/ψ̇, whose errors are correlated through the radii), the gyro yaw rate,
-# and GNSS positions when present (lat/lon → local ENU about the first fix). Through a GNSS
-# outage the wheels and the gyro keep dead-reckoning with the radii learned before it.
+# Vehicle: coordinated turn (polar velocity) with the gyro z bias and all four wheels' radius
+# scale factors as states (vehicle_4w: px py v h omega bgz kfl kfr krl krr), so the radii are
+# learnt while GNSS is available and carried through an outage. Measurements:
+#   wheels  all four wheels' angular speeds (four_wheel_speeds). The front wheels steer, but a
+#           wheel rolls along its own ground velocity whatever the steering angle, so each
+#           front wheel still measures |v_body + ω × r| (rigid-body geometry, no steering
+#           angle needed): four wheels give the yaw rate twice, with independent radius errors.
+#   gyr     the gyro's yaw rate when the log has one (the Audi drive has none).
+#   gnss    positions (lat/lon → local ENU about the first fix).
 #   fuse run configs/vehicle.yaml sample_logs/car.csv -o out/
+#   fuse run configs/vehicle.yaml drive.csv -i configs/inputs/audi_odometry.yaml -o out/
+# Measured on ../shared/data/audi_odometry/drive1.csv with GNSS withheld for the last 40 %
+# (benchmarks/bench_vehicle_audi.py): see the comments at each choice below.
 model:
-  name: vehicle_ct
+  name: vehicle_4w
 sensors:
   wheels:
-    model: rear_wheel_speeds
-    params: {track: 1.62, nominal_radius: 0.31, components: [rl, rr]}
-    gate: 0.9999
+    model: four_wheel_speeds
+    std: 0.05
+    params: {track_front: 1.51, track_rear: 1.62, wheelbase: 2.84, nominal_radius: 0.31}
+    # ungated: at the first metres after a standstill (one wheel still reading 0 between
+    # teeth) a 0.9999 gate rejected the wheels until its timeout and the filter coasted
+    gate: false
   gyr:
     model: yaw_rate_gyro
     std: 0.002
-    params: {components: [z]}
+    components: [z]
   gnss:
     model: gnss_position
     std: 3.0          # consumer GPS
-    gate: false        # consumer GPS ungated: on the Audi drive a 0.9999 gate (with the 5 s
-                       # gate_timeout) rejected fixes the radius estimate needed (outage error
-                       # 25.8 m vs 11.7 m, benchmarks/bench_vehicle_audi.py)
-    params: {dim: 2}
+    params:
+      dim: 2
+      # the Audi logger records a fix ~0.75 s after the instant it describes: scanning the
+      # lag of the GNSS fixes against the smoothed wheel track gave the smallest residual
+      # at 0.5–1.0 s (along-track mean −4.5 m at 0 s, +1.6 m at 0.75 s); set 0 for a
+      # receiver that stamps its fixes (the simulated car sample)
+      latency: 0.75
+    # ungated: this GPS holds its position at standstill and jumps ~20 m when the car
+    # starts; a 0.9999 gate (timeout 5 s) rejected 8–28 of 57 fixes and the covariance
+    # matching after the timeout let one large innovation rewrite the radius scales
+    # (end-of-outage error 6–200 m instead of 2–9 m, bench_vehicle_audi.py)
+    gate: false
 filter:
-  # the initial heading is the direction of the first GNSS displacement of ≥ 20 m (σ 0.3 rad);
-  # an EKF linearised at a heading that is far off can diverge on the first fixes
+  # the initial heading is the direction of the first GNSS displacement of ≥ 20 m (σ 0.3 rad)
   type: ekf
   smoother: rts
   init:
-    x0: {v: 0, omega: 0, kl: 1, kr: 1}
-    std: {px: 3, py: 3, v: 1, omega: 0.1, bgz: 0.01, kl: 0.01, kr: 0.01}
+    x0: {v: 0, omega: 0, kfl: 1, kfr: 1, krl: 1, krr: 1}
+    std: {px: 3, py: 3, v: 1, omega: 0.1, bgz: 0.01, kfl: 0.01, kfr: 0.01, krl: 0.01,
+          krr: 0.01}

@@ -16,6 +16,7 @@ Motion models (state order):
 * ``ct_body``    — ``psi curv`` (input ``vx``)
 * ``odometry``   — ``px py psi`` (inputs ``vx yaw_rate``)
 * ``vehicle_ct`` — ``px py v h omega bgz kl kr`` (ct_polar + gyro z bias + rear radius scales)
+* ``vehicle_4w`` — ``px py v h omega bgz kfl kfr krl krr`` (ct_polar + bias + four radius scales)
 * ``planar_ins`` — ``px py v h theta b_gy b_gz`` (inputs ``a_x omega_x omega_y omega_z``: IMU)
 * ``robot_ct``   — ``px py v h omega bgz kv kw`` (ct_polar + gyro z bias + odometry scales)
 
@@ -42,11 +43,11 @@ from fusecli.models.motion.planar_ins import PlanarIns
 from fusecli.models.motion.quaternion import Quaternion, QuaternionDoubleIntegrated
 from fusecli.models.motion.rigid_body import RigidBody
 from fusecli.models.motion.robot import RobotCt
-from fusecli.models.motion.vehicle import VehicleCt
+from fusecli.models.motion.vehicle import VehicleCt, VehicleFourWheel
 from fusecli.models.sensors.gnss import GnssPosition
 from fusecli.models.sensors.inertial import Accelerometer, Gyroscope, Magnetometer, QuaternionNorm
 from fusecli.models.sensors.odometry_twist import OdometryTwist
-from fusecli.models.sensors.vehicle import RearWheelSpeeds, YawRateGyro
+from fusecli.models.sensors.vehicle import FourWheelSpeeds, RearWheelSpeeds, YawRateGyro
 from fusecli.models.sensors.wheels import Curvature, WheelVirtualSpeed, WheelVirtualYawRate
 
 
@@ -108,7 +109,8 @@ MODELS: dict[str, ModelSpec] = {
                                        WheelVirtualSpeed, WheelVirtualYawRate, Curvature,
                                        QuaternionNorm)),
         _spec(VehicleCt, "motion"),
-        *(_spec(c, "sensor") for c in (RearWheelSpeeds, YawRateGyro)),
+        _spec(VehicleFourWheel, "motion"),
+        *(_spec(c, "sensor") for c in (RearWheelSpeeds, FourWheelSpeeds, YawRateGyro)),
         *(_spec(c, "motion") for c in (PlanarIns, RobotCt)),
         _spec(OdometryTwist, "sensor"),
     ]

@@ -235,3 +235,88 @@ def test_radius_scales_observable_and_outage_bounded() -> None:
     assert e_max < 5.0 and e_end <= 3 * sd_end
     assert rms_before < 1.5
     assert errors["nominal"][0] > 10 * e_end
+
+
+# ------------------------------------------------------------------ four wheels
+
+STATES4 = ("px", "py", "v", "h", "omega", "bgz", "kfl", "kfr", "krl", "krr")
+
+
+def test_vehicle_4w_is_vehicle_ct_with_four_scales() -> None:
+    """vehicle_4w steps like ct_polar with five random walks; F, G equal finite differences;
+    the default PSD repeats scale_rw² for each of the four scales."""
+    m = create_model("vehicle_4w")
+    ct = create_model("ct_polar")
+    assert m.state_names == STATES4 and len(m.noise_names) == 7
+    rng = np.random.default_rng(4)
+    x = np.array([3.0, -2.0, 12.0, 0.7, 0.2, 0.004, 1.01, 0.99, 1.002, 0.997])
+    w = rng.normal(size=7)
+    for T in (0.02, 0.5):
+        y = m.f(x, None, w, T)
+        np.testing.assert_allclose(y[:5], ct.f(x[:5], None, w[:2], T), atol=1e-13)
+        np.testing.assert_allclose(y[5:], x[5:] + T * w[2:], atol=1e-15)
+        F, G = m.jacobians(x, None, T)
+        np.testing.assert_allclose(F, fd_jac(lambda z, T=T: m.f(z, None, np.zeros(7), T), x),
+                                   rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(G, fd_jac(lambda q, T=T: m.f(x, None, q, T), w),
+                                   rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(m.noise_psd, [0.25, 0.01, 1e-10, 1e-10, 1e-10, 1e-10, 1e-10])
+    with pytest.raises(ModelError, match="7"):
+        create_model("vehicle_4w", {"noise": [1.0, 2.0, 3.0]}).noise_psd  # noqa: B018
+
+
+@pytest.mark.parametrize("v, om", [(12.0, 0.3), (8.0, -0.5), (0.5, 0.4), (-3.0, 0.2),
+                                   (0.0, 0.0), (5.0, 0.0)])
+def test_four_wheel_speeds_rigid_body_geometry(v: float, om: float) -> None:
+    """Each wheel's ground speed is the norm of the rigid-body velocity at its contact point
+    (front: any steering angle; sign of the longitudinal part); H equals finite differences
+    away from standstill; the rear pair equals rear_wheel_speeds."""
+    Bf, Br, L, r0 = 1.51, 1.62, 2.84, 0.31
+    s = create_model("four_wheel_speeds").bind(STATES4)
+    assert s.meas_names == ("fl", "fr", "rl", "rr") and s.p.tolist() == [Bf, Br, L, r0]
+    x = np.array([0.0, 0.0, v, 0.4, om, 0.0, 1.01, 0.99, 1.002, 0.997])
+    k = x[6:]
+    y = s.h(x)
+    for i, (xb, yb) in enumerate(((L, Bf / 2), (L, -Bf / 2), (0.0, Br / 2), (0.0, -Br / 2))):
+        vel = np.array([v - om * yb, om * xb])  # ω × r in the body frame (x fwd, y left)
+        ground = np.copysign(np.linalg.norm(vel), vel[0])
+        assert y[i] * r0 * k[i] == pytest.approx(ground, abs=1e-12)
+    rear = create_model("rear_wheel_speeds").bind(STATES).h(
+        np.array([0.0, 0.0, v, 0.4, om, 0.0, k[2], k[3]]))
+    np.testing.assert_allclose(y[2:], rear, rtol=1e-14, atol=1e-14)
+    if abs(v) > 0.1:
+        np.testing.assert_allclose(s.H(x), fd_jac(s.h, x), rtol=1e-6, atol=1e-7)
+    else:
+        assert np.all(np.isfinite(s.H(x)))
+    if om > 0 and v > 1:
+        assert y[1] * k[1] > y[0] * k[0] and y[3] * k[3] > y[2] * k[2]  # right = outer
+    sp = create_model("four_wheel_speeds").bind(create_model("ct_polar").state_names)
+    assert list(sp.idx) == [2, 4, -1, -1, -1, -1]
+    assert "(1 if absent)" in create_model("four_wheel_speeds").describe()
+    with pytest.raises(ModelError, match="wheelbase"):
+        create_model("four_wheel_speeds", {"wheelbase": 0.0})
+
+
+@pytest.mark.parametrize("model", ["vehicle_4w", "ct_cartesian", "ct_polar"])
+def test_gnss_latency_is_the_position_tau_seconds_earlier(model: str) -> None:
+    """latency τ: y = p − τ ṗ (ṗ from v, h or vx, vy); H equals finite differences; τ = 0
+    is the plain position; a model without a velocity is refused; τ outside [0, 10] s too."""
+    m = create_model(model)
+    x = m.default_state() + 0.3
+    s = create_model("gnss_position", {"dim": 2, "latency": 0.8}).bind(m.state_names)
+    names = m.state_names
+    if "v" in names:
+        v, hd = x[names.index("v")], x[names.index("h")]
+        vel = v * np.array([np.cos(hd), np.sin(hd)])
+    else:
+        vel = x[[names.index("vx"), names.index("vy")]]
+    np.testing.assert_allclose(s.h(x), x[:2] - 0.8 * vel, rtol=1e-13)
+    # first-order: equals the CT step backwards by τ up to O(τ²ω)
+    np.testing.assert_allclose(s.H(x), fd_jac(s.h, x), rtol=1e-7, atol=1e-8)
+    s0 = create_model("gnss_position", {"dim": 2}).bind(m.state_names)
+    np.testing.assert_array_equal(s0.h(x), x[:2])
+    with pytest.raises(ModelError, match="velocity"):
+        create_model("gnss_position", {"dim": 2, "latency": 0.5}).bind(
+            create_model("odometry").state_names)
+    with pytest.raises(ModelError, match="latency"):
+        create_model("gnss_position", {"dim": 2, "latency": -1.0})

@@ -28,8 +28,12 @@ CASES = {
     # planar models: heading RMS against the truth's (measured 26.9°, 0.20°, 1.53°, 7.71°)
     "odometry.yaml": ("car.csv", ["--align"], {"position_rmse_m": 60.0,
                                                "attitude_heading_deg": 35.0}),
-    "vehicle.yaml": ("car.csv", [], {"position_rmse_m": 1.5,  # in the truth's ENU frame
-                                     "attitude_heading_deg": 0.5}),
+    # the simulated car has no GNSS latency and front track = rear track (1.62 m): measured
+    # 0.19 m, 0.07° (rear wheels only, vehicle_ct: 0.66 m, 0.20°)
+    "vehicle.yaml": ("car.csv", [], {"position_rmse_m": 0.4,  # in the truth's ENU frame
+                                     "attitude_heading_deg": 0.2},
+                     ["--set", "sensors.gnss.params.latency=0",
+                      "--set", "sensors.wheels.params.track_front=1.62"]),
     "tracking_cv.yaml": ("target.csv", [], {"position_rmse_m": 1.5,  # course of vx vy
                                             "attitude_heading_deg": 3.0}),
     "tracking_ct.yaml": ("target.csv", [], {"position_rmse_m": 1.5,
@@ -62,13 +66,13 @@ def _sfapp_copy(tmp: Path) -> Path:
 
 @pytest.mark.parametrize("config", CONFIGS)
 def test_config_runs_on_sample(config, tmp_path):
-    sample, eval_opts, bounds = CASES[config]
+    sample, eval_opts, bounds, *run_opts = CASES[config]
     log = _sfapp_copy(tmp_path) if sample.endswith(".txt") else REPO / "sample_logs" / sample
     truth = REPO / "sample_logs" / sample.replace("_sfapp.txt", ".csv").replace(
         ".csv", ".truth.csv")
     out = tmp_path / "out"
     r = run_cli(["run", str(REPO / "configs" / config), str(log), "-o", str(out), "--no-rerun",
-                 "-q"])
+                 "-q", *(run_opts[0] if run_opts else [])])
     assert r.code == 0, r.err
     report = json.loads((out / "report.json").read_text())
     assert report["samples"] > 100

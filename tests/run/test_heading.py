@@ -80,10 +80,13 @@ def test_heading_columns_of_truth_files():
 
 @pytest.fixture(scope="module")
 def vehicle(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """configs/vehicle.yaml on the car sample, with its recording."""
+    """configs/vehicle.yaml on the car sample (the simulated car's geometry and GNSS without
+    latency, as in test_configs), with its recording."""
     out = tmp_path_factory.mktemp("vehicle") / "out"
     r = run_cli(["run", str(REPO / "configs" / "vehicle.yaml"),
-                 str(REPO / "sample_logs" / "car.csv"), "-o", str(out), "-q"])
+                 str(REPO / "sample_logs" / "car.csv"), "-o", str(out), "-q",
+                 "--set", "sensors.gnss.params.latency=0",
+                 "--set", "sensors.wheels.params.track_front=1.62"])
     assert r.code == 0, r.err
     return out
 
@@ -131,7 +134,7 @@ def test_evaluate_scores_planar_heading(vehicle: Path):
         s = _evaluate(str(vehicle / name), str(CAR_TRUTH))
         assert s["heading_only"] and s["attitude_total_deg"] is None
         assert s["attitude_heading_deg"] == pytest.approx(expected, rel=1e-6), name
-        assert s["attitude_heading_deg"] < 0.5  # measured 0.20°
+        assert s["attitude_heading_deg"] < 0.2  # measured 0.07°
         assert s["position_rmse_m"] < 1.5
     text = run_cli(["evaluate", str(vehicle / "trajectory.tum"), str(CAR_TRUTH)]).out
     assert "heading RMS: " in text and "planar" in text

@@ -13,7 +13,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit
 
+from fusecli.errors import ModelError
 from fusecli.models.base import SensorKernels, SensorModel, SensorParams, param
 from fusecli.models.sensors._direct import direct_H, direct_h
 
@@ -74,6 +76,22 @@ class LocalENU:
         lat0, lon0 = np.deg2rad(self.lat0_deg), np.deg2rad(self.lon0_deg)
         return lla_to_ecef(lat0, lon0, self.alt0), enu_rotation(lat0, lon0)
 
+    def _param_vector(self) -> Array:
+        return np.array([float(self.params.latency), float(len(self.meas_names))])
+
+    def indices(self, state_names: tuple[str, ...] | list[str]) -> Array:
+        """As the base; with a latency the state must also have a velocity (v, h or vx, vy)."""
+        idx = super().indices(state_names)
+        if self.params.latency > 0 and state_names != self.required_states + \
+                self.optional_states:
+            names = set(state_names)
+            if not ({"v", "h"} <= names or {"vx", "vy"} <= names):
+                raise ModelError(
+                    f"sensor '{self.name}': latency {self.params.latency} s needs the velocity "
+                    f"(states v, h or vx, vy); the motion model has {', '.join(state_names)}",
+                    where=self.where, hint="set latency: 0 or choose a model with a velocity")
+        return idx
+
     def to_enu(self, lat_deg: Array, lon_deg: Array, alt: Array) -> Array:
         """Geodetic [deg, deg, m] → ENU (…, 3) [m] relative to the reference point."""
         e0, R = self._ref()
@@ -99,6 +117,50 @@ def flat_earth_enu(lat_deg: Array, lon_deg: Array, alt: Array, ref: LocalENU) ->
                      np.asarray(alt, dtype=np.float64) - ref.alt0], axis=-1)
 
 
+@njit(cache=True)
+def lagged_position_h(x: Array, idx: Array, p: Array) -> Array:
+    """``y = p − τ ṗ`` (the position τ seconds ago, to first order); idx = (dim position
+    states, v, h, vx, vy, vz) with −1 for absent ones, p = (τ, dim); ṗ = v(cos h, sin h, 0)
+    when v, h are states, else (vx, vy, vz)."""
+    dim = int(p[1])
+    tau = p[0]
+    out = np.empty(dim)
+    polar = idx[dim] >= 0 and idx[dim + 1] >= 0
+    for i in range(dim):
+        out[i] = x[idx[i]]
+        if polar:
+            v, hd = x[idx[dim]], x[idx[dim + 1]]
+            if i == 0:
+                out[i] -= tau * v * np.cos(hd)
+            elif i == 1:
+                out[i] -= tau * v * np.sin(hd)
+        elif idx[dim + 2 + i] >= 0:
+            out[i] -= tau * x[idx[dim + 2 + i]]
+    return out
+
+
+@njit(cache=True)
+def lagged_position_H(x: Array, idx: Array, p: Array) -> Array:
+    """Analytic Jacobian of lagged_position_h."""
+    dim = int(p[1])
+    tau = p[0]
+    H = np.zeros((dim, x.shape[0]))
+    polar = idx[dim] >= 0 and idx[dim + 1] >= 0
+    for i in range(dim):
+        H[i, idx[i]] = 1.0
+        if polar:
+            v, hd = x[idx[dim]], x[idx[dim + 1]]
+            if i == 0:
+                H[i, idx[dim]] -= tau * np.cos(hd)
+                H[i, idx[dim + 1]] += tau * v * np.sin(hd)
+            elif i == 1:
+                H[i, idx[dim]] -= tau * np.sin(hd)
+                H[i, idx[dim + 1]] -= tau * v * np.cos(hd)
+        elif idx[dim + 2 + i] >= 0:
+            H[i, idx[dim + 2 + i]] -= tau
+    return H
+
+
 @dataclasses.dataclass(frozen=True)
 class GnssParams(SensorParams):
     """Parameters of ``gnss_position``."""
@@ -108,6 +170,9 @@ class GnssParams(SensorParams):
     ref_lat_deg: float = param(0.0, "latitude of the ENU origin", unit="deg")
     ref_lon_deg: float = param(0.0, "longitude of the ENU origin", unit="deg")
     ref_alt: float = param(0.0, "ellipsoidal height of the ENU origin", unit="m")
+    latency: float = param(
+        0.0, "age of a fix when it is logged (receiver latency): the fix is the position τ "
+        "seconds before its stamp, y = p − τ·ṗ (needs v, h or vx, vy states; 0: none)", unit="s")
 
 
 class GnssPosition(SensorModel):
@@ -116,6 +181,11 @@ class GnssPosition(SensorModel):
     Measures ``east, north[, up]`` [m]. Needs ``px, py`` (and ``pz`` for dim 3). Convert a
     fix with ``to_enu(lat_deg, lon_deg, alt)`` — exact WGS-84 via ECEF relative to the stated
     reference point (``ref_lat_deg``, ``ref_lon_deg``, ``ref_alt``).
+
+    ``latency`` τ > 0: a receiver stamps (or the logger records) a fix when it arrives, τ
+    after the instant it describes, so ``y = p(t − τ) + e ≈ p − τ ṗ + e`` with ṗ =
+    ``v (cos h, sin h)`` (polar-velocity models) or ``(vx, vy[, vz])``. Uncompensated, a
+    vehicle at speed v sees an along-track error v·τ (10 m at 36 km/h and τ = 1 s).
     """
 
     name = "gnss_position"
@@ -129,9 +199,33 @@ y = p + e (local ENU);  p from (lat, lon, h): WGS-84 → ECEF → ENU at the ref
         self.required_states = ("px", "py", "pz")[:dim]
         self.meas_names = ("east", "north", "up")[:dim]
         self.meas_units = ("m",) * dim
-        self.kernels = SensorKernels(direct_h, direct_H)
+        tau = float(self.params.latency)
+        if not (np.isfinite(tau) and 0.0 <= tau <= 10.0):
+            raise ModelError(f"sensor '{self.name}': latency must be between 0 and 10 s, got "
+                             f"{self.params.latency!r}", where=self.where)
+        if tau > 0.0:
+            self.optional_states = ("v", "h", "vx", "vy", "vz")
+            self.kernels = SensorKernels(lagged_position_h, lagged_position_H)
+        else:
+            self.kernels = SensorKernels(direct_h, direct_H)
         self.frame = LocalENU(self.params.ref_lat_deg, self.params.ref_lon_deg,
                               self.params.ref_alt)
+
+    def _param_vector(self) -> Array:
+        return np.array([float(self.params.latency), float(len(self.meas_names))])
+
+    def indices(self, state_names: tuple[str, ...] | list[str]) -> Array:
+        """As the base; with a latency the state must also have a velocity (v, h or vx, vy)."""
+        idx = super().indices(state_names)
+        if self.params.latency > 0 and state_names != self.required_states + \
+                self.optional_states:
+            names = set(state_names)
+            if not ({"v", "h"} <= names or {"vx", "vy"} <= names):
+                raise ModelError(
+                    f"sensor '{self.name}': latency {self.params.latency} s needs the velocity "
+                    f"(states v, h or vx, vy); the motion model has {', '.join(state_names)}",
+                    where=self.where, hint="set latency: 0 or choose a model with a velocity")
+        return idx
 
     def to_enu(self, lat_deg: Array, lon_deg: Array, alt: Array) -> Array:
         """Measurement (…, dim) from geodetic fixes [deg, deg, m]."""

@@ -58,6 +58,50 @@ def rear_wheels_H(x: Array, idx: Array, p: Array) -> Array:
 
 
 @njit(cache=True)
+def _front_speed(a: float, b: float) -> tuple[float, float, float]:
+    """``s = sign(a)·√(a² + b²)`` and its partials ``∂s/∂a``, ``∂s/∂b`` (limit 1, 0 at 0)."""
+    n = np.hypot(a, b)
+    if n < 1e-9:
+        return 0.0, 1.0, 0.0
+    sg = 1.0 if a >= 0.0 else -1.0
+    return sg * n, abs(a) / n, sg * b / n
+
+
+@njit(cache=True)
+def four_wheels_h(x: Array, idx: Array, p: Array) -> Array:
+    """``(ω_fl, ω_fr, ω_rl, ω_rr)`` with idx = (v, omega, kfl, kfr, krl, krr), p = (B_f, B_r,
+    L, r₀)."""
+    v, om = x[idx[0]], x[idx[1]]
+    Bf, Br, L, r0 = p[0], p[1], p[2], p[3]
+    sfl = _front_speed(v - 0.5 * Bf * om, L * om)[0]
+    sfr = _front_speed(v + 0.5 * Bf * om, L * om)[0]
+    return np.array([sfl / (r0 * _scale(x, idx[2])), sfr / (r0 * _scale(x, idx[3])),
+                     (v - 0.5 * Br * om) / (r0 * _scale(x, idx[4])),
+                     (v + 0.5 * Br * om) / (r0 * _scale(x, idx[5]))])
+
+
+@njit(cache=True)
+def four_wheels_H(x: Array, idx: Array, p: Array) -> Array:
+    """Analytic Jacobian of four_wheels_h w.r.t. v, omega and (when present) the scales."""
+    v, om = x[idx[0]], x[idx[1]]
+    Bf, Br, L, r0 = p[0], p[1], p[2], p[3]
+    H = np.zeros((4, x.shape[0]))
+    for i in range(4):
+        sign = -1.0 if i % 2 == 0 else 1.0  # left wheels inner in a left turn (ω > 0)
+        k = _scale(x, idx[2 + i])
+        if i < 2:
+            s, da, db = _front_speed(v + sign * 0.5 * Bf * om, L * om)
+            dv, dom = da, sign * 0.5 * Bf * da + L * db
+        else:
+            s, dv, dom = v + sign * 0.5 * Br * om, 1.0, sign * 0.5 * Br
+        H[i, idx[0]] += dv / (r0 * k)
+        H[i, idx[1]] += dom / (r0 * k)
+        if idx[2 + i] >= 0:
+            H[i, idx[2 + i]] = -s / (r0 * k * k)
+    return H
+
+
+@njit(cache=True)
 def yaw_gyro_h(x: Array, idx: Array, p: Array) -> Array:
     """``ω + b`` with idx = (omega, bgz), p = (fixed bias used when bgz is absent,)."""
     b = x[idx[1]] if idx[1] >= 0 else p[0]
@@ -141,6 +185,71 @@ class RearWheelSpeeds(SensorModel):
     def describe(self) -> str:
         """As the base, but absent scale factors count as 1, not 0."""
         return super().describe().replace("kl, kr (0 if absent)", "kl, kr (1 if absent)")
+
+
+@dataclasses.dataclass(frozen=True)
+class FourWheelSpeedsParams(SensorParams):
+    """Parameters of ``four_wheel_speeds``."""
+
+    std: float | tuple[float, ...] = param(
+        0.05, "noise std of each wheel's angular speed (fl, fr, rl, rr), one value or four",
+        unit="rad/s")
+    track_front: float = param(1.51, "front track width B_f", unit="m")
+    track_rear: float = param(1.62, "rear track width B_r", unit="m")
+    wheelbase: float = param(2.84, "wheel base L (rear axle to front axle)", unit="m")
+    nominal_radius: float = param(0.31, "nominal wheel radius r₀ (true = r₀·k)", unit="m")
+
+
+class FourWheelSpeeds(SensorModel):
+    """All four wheels' angular speeds from speed, yaw rate and radius scales.
+
+    Measures ``fl, fr, rl, rr`` [rad/s]. Needs ``v, omega`` (``vehicle_4w``, ``ct_polar``);
+    uses the scale factors ``kfl, kfr, krl, krr`` when present (1 otherwise). A rigid car
+    whose rear-axle centre moves at v along its heading and turns at ω has, at a wheel at
+    (x, y) in the body frame (x forward, y left), the ground velocity ``(v − ωy, ωx)``. A
+    wheel rolls along its ground velocity without lateral slip whatever its steering angle,
+    so its speed is that velocity's norm — the front wheels (x = L, y = ±B_f/2) say
+    ``√((v ∓ ωB_f/2)² + (ωL)²)`` without the steering angle being known (lecture 5's
+    virtual-sensor relation ``v₁,₂ = v_x√((1 ± ½R⁻¹B)² + (R⁻¹L)²)`` with R⁻¹ = ω/v)::
+
+        ω_fl = √((v − ωB_f/2)² + (ωL)²)/(r₀k_fl),   ω_fr = √((v + ωB_f/2)² + (ωL)²)/(r₀k_fr)
+        ω_rl = (v − ωB_r/2)/(r₀k_rl),              ω_rr = (v + ωB_r/2)/(r₀k_rr)
+
+    (the front norms carry the sign of ``v ∓ ωB_f/2``, so reversing is signed like the rear
+    wheels). The front pair's difference gives the yaw rate a second time, with its own
+    radius errors, so four wheels halve the heading drift of a scale-difference error
+    compared with the rear pair alone. Driven wheels slip by ~0.1–1 % under traction: that
+    enters the noise (raise std for a hard-driven car).
+    """
+
+    name = "four_wheel_speeds"
+    Params = FourWheelSpeedsParams
+    meas_names = ("fl", "fr", "rl", "rr")
+    meas_units = ("rad/s",) * 4
+    required_states = ("v", "omega")
+    optional_states = ("kfl", "kfr", "krl", "krr")
+    kernels = SensorKernels(four_wheels_h, four_wheels_H)
+    equations = """
+ω_fl = √((v − ωB_f/2)² + (ωL)²)/(r₀k_fl),  ω_fr = √((v + ωB_f/2)² + (ωL)²)/(r₀k_fr)
+ω_rl = (v − ωB_r/2)/(r₀k_rl),             ω_rr = (v + ωB_r/2)/(r₀k_rr)     (k = 1 if absent)
+"""
+
+    def _setup(self) -> None:
+        pr = self.params
+        vals = (pr.track_front, pr.track_rear, pr.wheelbase, pr.nominal_radius)
+        if not all(np.isfinite(v) and v > 0 for v in vals):
+            raise ModelError(
+                f"sensor '{self.name}' needs positive track_front, track_rear, wheelbase and "
+                f"nominal_radius, got {vals}", where=self.where)
+
+    def _param_vector(self) -> Array:
+        pr = self.params
+        return np.array([pr.track_front, pr.track_rear, pr.wheelbase, pr.nominal_radius],
+                        dtype=np.float64)
+
+    def describe(self) -> str:
+        """As the base, but absent scale factors count as 1, not 0."""
+        return super().describe().replace("(0 if absent)", "(1 if absent)")
 
 
 @dataclasses.dataclass(frozen=True)
