@@ -84,6 +84,8 @@ class _Chan:
     defs: dict | None = None
     layouts: dict = field(default_factory=dict)
     use_header: bool = True
+    #: protobuf channels: (decode, Descriptor, stamp field paths or None) (fusecli.io.mcap_protobuf)
+    proto: tuple | None = None
 
 
 def _expand(defs: dict, msgtype: str, col: Column, key: str) -> list[Column]:
@@ -152,6 +154,7 @@ class _Reader:
         self.topics.setdefault(ch.topic, msgtype or "(no schema)")
         enc = ch.message_encoding
         defs = None
+        proto: tuple | None = None
         # "ros1": packed ROS 1 payloads from a .bag, walked as CDR (fusecli.io.bag_reader)
         if enc in ("cdr", "ros1") and schema is not None and schema.encoding in ("ros2msg", ""):
             try:
@@ -159,6 +162,10 @@ class _Reader:
             except CdrError as e:
                 self.warnings.append(f"{self.src}: topic {ch.topic}: {e}; topic skipped")
                 self.chans[ch.id] = None
+                return
+        elif enc == "protobuf" and schema is not None and schema.encoding == "protobuf":
+            proto = self._proto(ch, schema)
+            if proto is None:
                 return
         elif enc != "json":
             self.chans[ch.id] = None
@@ -179,6 +186,13 @@ class _Reader:
                                         for c in _expand(defs, msgtype, col, f"{key}.fields")]
                         if len(plan.columns) != len(plan.components):
                             plan.components = [component_name(c) for c in plan.columns]
+                    elif proto is not None:
+                        from fusecli.io.mcap_protobuf import expand
+
+                        plan.columns = [c for col in plan.columns for c in expand(
+                            proto[1], msgtype, col, f"{key}.fields")]
+                        if len(plan.columns) != len(plan.components):
+                            plan.components = [component_name(c) for c in plan.columns]
                     plans.append(plan)
         plans = [p for p in plans if p.name not in self.plans]
         for p in plans:
@@ -196,7 +210,24 @@ class _Reader:
                 use_header = False
                 self.warnings.append(f"{self.src}: topic {ch.topic} ({msgtype}) has no "
                                      "header stamp; using the MCAP log time")
-        self.chans[ch.id] = _Chan(ch, norm, enc, plans, defs, {}, use_header)
+        if use_header and proto is not None and proto[2] is None:
+            use_header = False
+            self.warnings.append(f"{self.src}: topic {ch.topic} ({msgtype}) has no timestamp "
+                                 "or header stamp; using the MCAP log time")
+        self.chans[ch.id] = _Chan(ch, norm, enc, plans, defs, {}, use_header, proto)
+
+    def _proto(self, ch: Channel, schema: Schema) -> tuple | None:
+        """The protobuf decoder of a channel (None, channel skipped with a warning, if none)."""
+        from fusecli.io.mcap_protobuf import decoder, stamp_fields
+
+        try:
+            decode, desc = decoder(schema)
+        except Exception as e:  # a FileDescriptorSet protobuf or mcap cannot use
+            self.warnings.append(f"{self.src}: topic {ch.topic}: protobuf schema "
+                                 f"{schema.name!r} unusable ({e}); topic skipped")
+            self.chans[ch.id] = None
+            return None
+        return decode, desc, stamp_fields(desc)
 
     # -- messages ------------------------------------------------------------------------
     def add_batch(self, b: Batch) -> None:
@@ -212,6 +243,8 @@ class _Reader:
             offs, lens, logt = b.offsets[sel], b.lengths[sel], b.log_time[sel]
             if ch.encoding == "json":
                 self._json(ch, b.buf, offs, lens, logt)
+            elif ch.proto is not None:
+                self._protobuf(ch, b.buf, offs, lens, logt)
             else:
                 self._cdr(ch, b.buf, offs, lens, logt)
 
@@ -261,6 +294,24 @@ class _Reader:
                     f"JSON messages of {ch.channel.topic} have no field {e.args[0]!r}",
                     where=f"input.streams.{p.name}.fields",
                     hint=f"top-level fields: {top}") from None
+            self._collect(p, [(idx, t, vals.reshape(len(objs), -1), fvals)])
+
+    def _protobuf(self, ch: _Chan, buf, offs, lens, logt) -> None:
+        from fusecli.io import mcap_protobuf as pb
+
+        assert ch.proto is not None
+        decode, _, stamp = ch.proto
+        try:
+            objs = pb.decode_rows(decode, buf, offs, lens)
+        except Exception as e:  # google.protobuf.message.DecodeError
+            raise InputError(f"topic {ch.channel.topic} ({ch.msgtype}): malformed protobuf "
+                             f"message: {e}", where=str(self.path),
+                             hint="the file is damaged; re-record or re-convert it") from None
+        idx = np.arange(len(objs))
+        t = pb.stamps(objs, stamp) if ch.use_header and stamp is not None else logt.copy()
+        for p in ch.plans:
+            vals = np.array([[pb.get(o, c) for c in p.columns] for o in objs], float)
+            fvals = [np.array([pb.get(o, f.column) for o in objs], float) for f in p.filters]
             self._collect(p, [(idx, t, vals.reshape(len(objs), -1), fvals)])
 
     def _collect(self, p: StreamPlan, parts: list) -> None:
