@@ -30,7 +30,8 @@ VARIANTS += [("yaw", {"order": 2}), ("yaw", {"order": 3, "input": "sensed"}),
              ("rigid_body", {"discretization": "euler"})]
 #: variants whose f is only an approximation of the continuous flow
 APPROX = {("quaternion", "euler"), ("quaternion_double_integrated", "euler"),
-          ("quaternion_double_integrated", "rk4"), ("rigid_body", "euler")}
+          ("quaternion_double_integrated", "rk4"), ("rigid_body", "euler"),
+          ("planar_ins", None)}  # the pitch's effect held over a step (exact at θ̇ = 0)
 IDS = [f"{n}-{'-'.join(f'{k}={v}' for k, v in p.items()) or 'default'}" for n, p in VARIANTS]
 SPECIAL_OMEGA = (0.0, 1e-12, 1e-6, 0.7, 6.0)
 
