@@ -94,64 +94,51 @@ def test_robot_on_the_husky_log(shared_data, tmp_path):
     turn-rate scale is learnt (kw 0.75: skid steering) and the fused drive's end-to-start
     vector agrees with the GNSS's (13.5 m apart) to 4.3 m; without the mapping's axes the
     gyro z axis is refused as horizontal."""
-    log = shared_data / "husky_mcap"
-    out = tmp_path / "out"
-    r = run_cli(["run", str(REPO / "configs" / "robot.yaml"), str(log), "-i",
-                 str(REPO / "configs" / "inputs" / "husky.yaml"), "-o", str(out),
-                 "--no-rerun", "-q"])
-    assert r.code == 0, r.err
-    rep = json.loads((out / "report.json").read_text())
-    g = rep["sensors"]["gnss"]
-    assert 1.5 < g["nis_mean_accepted"] < 3.5 and g["rejected_fraction"] < 0.05, g
-    assert rep["message_covariance"]["gnss"]["fixes"] == 989
-    data = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
-    assert 0.6 < data["kw"][-1] < 0.9 and 0.95 < data["kv"][-1] < 1.1
+    from fusecli.config import load_config
     from fusecli.io import read_log
+    from fusecli.pipeline import run
 
-    fixes = read_log([log], REPO / "configs" / "inputs" / "husky.yaml")["gnss"]
-    from fusecli.models.sensors.gnss import LocalENU
-
-    ref = rep["enu_reference"]
-    enu = LocalENU(ref["lat_deg"], ref["lon_deg"], ref["alt_m"]).to_enu(
-        fixes.column("lat"), fixes.column("lon"), fixes.column("alt"))[:, :2]
-    closure_gnss = enu[-5:].mean(axis=0) - enu[:5].mean(axis=0)
-    est = np.column_stack([np.interp(fixes.t_ns * 1e-9, data["t"], data[c]) for c in ("px",
-                                                                                     "py")])
+    mapping = REPO / "configs" / "inputs" / "husky.yaml"
+    log = read_log([shared_data / "husky_mcap"], mapping)
+    res = run(load_config(REPO / "configs" / "robot.yaml"), log)
+    g = res.report["sensors"]["gnss"]
+    assert 1.5 < g["nis_mean_accepted"] < 3.5 and g["rejected_fraction"] < 0.05, g
+    assert res.report["message_covariance"]["gnss"]["fixes"] == 989
+    assert 0.6 < res.column("kw")[-1] < 0.9 and 0.95 < res.column("kv")[-1] < 1.1
+    tg, pg = res.gnss_enu
+    closure_gnss = pg[-5:, :2].mean(axis=0) - pg[:5, :2].mean(axis=0)
+    est = np.column_stack([np.interp(tg, res.t_ns, res.position[:, j]) for j in (0, 1)])
     closure = est[-5:].mean(axis=0) - est[:5].mean(axis=0)
     assert np.linalg.norm(closure - closure_gnss) < 6.0
-    bad = run_cli(["run", str(REPO / "configs" / "robot.yaml"), str(log), "-o",
-                   str(tmp_path / "bad"), "--no-rerun", "-q"])
+    bad = run_cli(["run", str(REPO / "configs" / "robot.yaml"), str(shared_data / "husky_mcap"),
+                   "-o", str(tmp_path / "bad"), "--no-rerun", "-q"])
     assert bad.code == 2 and "gyr z is horizontal in this log" in bad.err, bad.err
     assert "gravity on +y" in bad.err
 
 
-def test_car_ins_outage_on_the_highway_log(shared_data, tmp_path):
+def test_car_ins_outage_on_the_highway_log(shared_data):
     """car_ins.yaml with GNSS withheld for 240–270 s: the forward filter ends the outage
-    within 3 % of the 498 m driven (measured 8.2 m = 1.6 %; constant velocity from the last
-    two fixes: 385 m); the mounting is reported (acc x tilted, gyr z off vertical)."""
+    within 3 % of the 498 m driven (measured 8.7 m = 1.7 %; constant velocity from the last
+    two fixes: 385 m); the mounting is reported (acc x tilted, gyr z off vertical) and the
+    pitch state finds the 6.4° nose-up mounting."""
+    from fusecli.config import load_config
     from fusecli.io import read_log
-    from fusecli.io.csv_writer import write_canonical_csv
-    from fusecli.log import SensorLog, Stream
+    from fusecli.log import Stream
+    from fusecli.pipeline import run
 
-    mapping = REPO / "configs" / "inputs" / "car_imu_gps.yaml"
-    log = read_log([shared_data / "car_imu_gps"], mapping)
+    log = read_log([shared_data / "car_imu_gps"], REPO / "configs" / "inputs" /
+                   "car_imu_gps.yaml")
     g = log["gnss"]
     keep = (g.t_ns <= 240e9) | (g.t_ns > 270e9)
-    streams = dict(log.streams)
-    streams["gnss"] = Stream(g.t_ns[keep], g.values[keep], g.components, g.unit, g.frame)
-    cut = tmp_path / "car_cut.csv"
-    write_canonical_csv(SensorLog(streams, []), cut)
-    out = tmp_path / "out"
-    r = run_cli(["run", str(REPO / "configs" / "car_ins.yaml"), str(cut), "-o", str(out),
-                 "--no-rerun", "--set", "filter.smoother=none"])
-    assert r.code == 0, r.err
-    assert "acc x is tilted" in r.err and "gyr z is" in r.err and "from vertical" in r.err
-    data = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
-    k = int(np.argmin(np.abs(data["t"] - 270.0)))
+    log.streams["gnss"] = Stream(g.t_ns[keep], g.values[keep], g.components, g.unit, g.frame)
+    res = run(load_config(REPO / "configs" / "car_ins.yaml", ["filter.smoother=none"]), log)
+    notes = " ".join(res.warnings)
+    assert "acc x is tilted" in notes and "gyr z is" in notes and "from vertical" in notes
+    k = int(np.argmin(np.abs(res.t_ns - int(270e9))))
     end = g.values[np.flatnonzero(g.t_ns == int(270e9))[0], :2]
-    err = float(np.hypot(data["px"][k] - end[0], data["py"][k] - end[1]))
+    err = float(np.linalg.norm(res.position[k, :2] - end))
     inside = g.values[(g.t_ns >= 240e9) & (g.t_ns <= 270e9), :2]
     driven = float(np.sum(np.linalg.norm(np.diff(inside, axis=0), axis=1)))
     assert driven == pytest.approx(498.4, abs=1.0)
     assert err < 0.03 * driven, err
-    assert np.degrees(data["theta"][k]) == pytest.approx(-6.4, abs=2.0)  # nose-up mounting
+    assert np.degrees(res.column("theta")[k]) == pytest.approx(-6.4, abs=2.0)
