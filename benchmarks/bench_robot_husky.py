@@ -4,7 +4,8 @@ Runs ``configs/robot.yaml`` on ``../shared/data/husky_mcap`` (mapping
 ``configs/inputs/husky.yaml``) and prints
 
 * the GNSS residuals (NIS: mean, median, share over the 95 % χ²(2) bound, rejected), with the
-  fixes' own covariance as R (and, for comparison, with a constant ``std``);
+  fixes' own covariance as R (and, for comparison, with one constant ``std`` of 1.2 m — the
+  fixes' median σ — or 3 m);
 * the loop's closure: how far the drive's end is from its start by GNSS (mean of the first and
   last 5 fixes), by the fused track, and by three dead reckonings from the same start — the
   wheel odometry alone (its twist integrated: what the controller reports as its pose), the
@@ -69,8 +70,8 @@ def evaluate(overrides: tuple[str, ...] = ()) -> dict:
     from fusecli.pipeline import run
 
     cfg = load_config(REPO / "configs" / "robot.yaml", list(overrides))
-    res = run(cfg, [str(DATA)], mapping=str(MAPPING))
     log = read_log([DATA], MAPPING)
+    res = run(cfg, log)
     g = res.gnss_enu
     assert g is not None
     tg, pg = g[0], g[1][:, :2]
@@ -114,6 +115,25 @@ def evaluate(overrides: tuple[str, ...] = ()) -> dict:
     out["imu_heading_offset_deg"] = float(np.degrees(off))
     out["imu_heading_rms_deg"] = float(np.degrees(np.sqrt(np.mean(wrap_angle(d - off) ** 2))))
     out["distance_m"] = float(np.sum(np.abs(vx[1:]) * np.diff(to) * 1e-9))
+    # the same without the fixes' covariance: one constant std for every fix
+    from fusecli.log import SensorLog, Stream
+
+    fix = log["gnss"]
+    plain = Stream(fix.t_ns, fix.values[:, :3], fix.components[:3], fix.unit, fix.frame)
+    out["constant_std"] = {}
+    for std in (1.2, 3.0):
+        r2 = run(load_config(REPO / "configs" / "robot.yaml",
+                             [*overrides, f"sensors.gnss.std={std}"]),
+                 SensorLog({**log.streams, "gnss": plain}, list(log.sources)))
+        s2 = r2.sensors["gnss"]
+        n2 = s2.nis[~s2.rejected]
+        est = _at(r2.gnss_enu[0], r2.t_ns, r2.position[:, :2])
+        cl = est[-5:].mean(axis=0) - est[:5].mean(axis=0)
+        out["constant_std"][std] = {"nis_mean": float(np.nanmean(n2)),
+                                    "over_chi2_95": float(np.mean(n2 > 5.991)),
+                                    "rejected": int(s2.rejected.sum()),
+                                    "closure_vs_gnss_m": float(np.linalg.norm(
+                                        cl - gnss_closure))}
     return out
 
 
@@ -128,6 +148,10 @@ def main() -> None:
     print(f"GNSS NIS (R from the fixes' covariance): mean {g['nis_mean']:.2f} (χ²(2): 2), "
           f"median {g['nis_median']:.2f} (1.39), over the 95 % bound {100 * g['over_chi2_95']:.1f}"
           f" % (5 %), rejected {g['rejected']} of {g['fixes']}")
+    for std, c in r["constant_std"].items():
+        print(f"  with one std {std} m for every fix instead: NIS mean {c['nis_mean']:.2f}, over "
+              f"the bound {100 * c['over_chi2_95']:.1f} %, rejected {c['rejected']}, closure vs "
+              f"GNSS {c['closure_vs_gnss_m']:.1f} m")
     print(f"states at the end: {r['states_end']}")
     print(f"the drive's end is {r['gnss_closure_m']:.1f} m from its start by GNSS")
     print(f"{'track':36s} {'end-start m':>11s} {'vs GNSS m':>10s} {'RMS to GNSS m':>14s}")
