@@ -13,14 +13,17 @@ sensors:
   odom:
     model: odometry_twist
     components: [vx, wz]
+    # the odometry's errors are wheel slip (skid steering), not white: its sample-to-sample
+    # noise (0.015 m/s, 0.007 rad/s) as std makes the filter trust it too much (GNSS NIS
+    # mean 3.2 instead of 2.8, closure 4.7 m instead of 4.3 m)
     std: [0.05, 0.1]
   gyr:
     model: yaw_rate_gyro
     components: [z]
-    std: 0.01
+    std: 0.01           # white noise of gyr z on this log (first differences / √2: 0.011)
   gnss:
     model: gnss_position
-    std: 3.0
+    std: 3.0            # for fixes without a covariance (the Husky's all carry one)
     gate: 0.9999
     params: {dim: 2}
 filter:
