@@ -60,6 +60,8 @@ from fusecli.io.mcap_scan import (
 )
 from fusecli.log import SensorLog, make_stream
 
+#: topics of fuse's own estimate in trajectory.mcap (fusecli.io.trajectory_mcap.TOPICS)
+ESTIMATE_PREFIX = "/fuse/"
 _NUMERIC = ("bool", "byte", "char", "int8", "uint8", "int16", "uint16", "int32", "uint32",
             "int64", "uint64", "float32", "float64")
 
@@ -171,7 +173,11 @@ class _Reader:
             self.chans[ch.id] = None
             return
         norm = normalise(msgtype)
-        if self.streams is None:
+        if self.streams is None and ch.topic.startswith(ESTIMATE_PREFIX):
+            plans = []  # fuse's own estimate (trajectory.mcap): not an input by default
+            self.warnings.append(f"{self.src}: topic {ch.topic} is an estimate written by fuse,"
+                                 " not read as an input (map it in input.streams to read it)")
+        elif self.streams is None:
             plans = default_plans(norm, ch.topic, self.taken)
             if plans:
                 self.same_type.setdefault(norm, []).append(ch.topic)

@@ -22,7 +22,10 @@ a temporary name beside the target and renamed at the end.
 
 from __future__ import annotations
 
+import heapq
 import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -208,40 +211,85 @@ def write_mcap(log: SensorLog, path: str | Path, *, topics: dict | None = None,
         write_channels(tmp, chans, compression=compression)
 
 
+@dataclass
+class RawChannel:
+    """A channel copied verbatim from another file: its schema and channel records."""
+
+    topic: str
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    metadata: dict[str, str]
+
+
+#: messages of copied channels in log-time order: (log_time, publish_time, channel index, data)
+RawMessages = Iterator[tuple[int, int, int, bytes]]
+
+
 def write_channels(path: str | Path, chans: list[tuple[str, np.ndarray, _Msgs]], *,
-                   compression: str = "zstd", metadata: dict[str, dict[str, str]] | None = None
-                   ) -> None:
+                   compression: str = "zstd", metadata: dict[str, dict[str, str]] | None = None,
+                   raw: list[tuple[list[RawChannel], RawMessages]] = ()) -> None:
     """Write (topic, stamps, messages) channels in time order to ``path`` (not atomically).
 
     ``metadata``: MCAP metadata records (name → string map) written after the messages.
+    ``raw``: channels copied verbatim from other files (their messages in log-time order),
+    merged into the time order.
     """
     kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
              "none": CompressionType.NONE}
     with open(path, "wb") as f:
         w = Writer(f, chunk_size=1 << 20, compression=kinds[compression])
         w.start(profile="ros2", library="fuse")
-        schema_ids: dict[str, int] = {}
-        cids = []
-        for topic, _, m in chans:
-            if m.msgtype not in schema_ids:
-                schema_ids[m.msgtype] = w.register_schema(m.msgtype, "ros2msg",
-                                                          m.text.encode())
-            cids.append(w.register_channel(topic, "cdr", schema_ids[m.msgtype],
-                                           {"offered_qos_profiles": ""}))
-        t_all = np.concatenate([t for _, t, _ in chans])
-        ch_all = np.concatenate([np.full(len(t), i) for i, (_, t, _) in enumerate(chans)])
-        row_all = np.concatenate([np.arange(len(t)) for _, t, _ in chans])
-        order = np.argsort(t_all, kind="stable")
-        seq = [0] * len(chans)
-        # each channel's messages as one bytes object, sliced per message (no per-row numpy)
-        blobs = [m.rows.tobytes() for _, _, m in chans]
-        widths = [m.rows.shape[1] for _, _, m in chans]
+        schema_ids: dict[tuple[str, str, bytes], int] = {}
+
+        def schema(name: str, encoding: str, data: bytes) -> int:
+            key = (name, encoding, data)
+            if key not in schema_ids:
+                schema_ids[key] = w.register_schema(name, encoding, data)
+            return schema_ids[key]
+
+        # copied channels first: a reader naming streams by type in file order gives them the
+        # plain names (the inputs of a run read back as its inputs)
+        raw_cids = [[w.register_channel(c.topic, c.message_encoding,
+                                        schema(c.schema_name, c.schema_encoding, c.schema_data)
+                                        if c.schema_name or c.schema_data else 0, c.metadata)
+                     for c in rc] for rc, _ in raw]
+        cids = [w.register_channel(topic, "cdr", schema(m.msgtype, "ros2msg", m.text.encode()),
+                                   {"offered_qos_profiles": ""}) for topic, _, m in chans]
         add = w.add_message
-        for t, c, r in zip(t_all[order].tolist(), ch_all[order].tolist(),
-                           row_all[order].tolist(), strict=True):
-            k = widths[c]
-            add(cids[c], t, blobs[c][r * k : (r + 1) * k], t, seq[c])
-            seq[c] += 1
+        ours = _ours(chans)
+        if raw:
+            copied = [((lt, 1, raw_cids[k][i], d, pt) for lt, pt, i, d in msgs)
+                      for k, (_, msgs) in enumerate(raw)]
+            ours = heapq.merge(ours, *copied, key=lambda m: m[0])
+        seq: dict[int, int] = {}
+        for item in ours:
+            if item[1] == 0:
+                t, _, c, data = item
+                cid, pt = cids[c], t
+            else:
+                t, _, cid, data, pt = item
+            n = seq.get(cid, 0)
+            add(cid, t, data, pt, n)
+            seq[cid] = n + 1
         for name, data in (metadata or {}).items():
             w.add_metadata(name, data)
         w.finish()
+
+
+def _ours(chans: list[tuple[str, np.ndarray, _Msgs]]) -> Iterator[tuple]:
+    """(stamp, 0, channel index, bytes) of the built messages in time order."""
+    if not chans:
+        return
+    t_all = np.concatenate([t for _, t, _ in chans])
+    ch_all = np.concatenate([np.full(len(t), i) for i, (_, t, _) in enumerate(chans)])
+    row_all = np.concatenate([np.arange(len(t)) for _, t, _ in chans])
+    order = np.argsort(t_all, kind="stable")
+    # each channel's messages as one bytes object, sliced per message (no per-row numpy)
+    blobs = [m.rows.tobytes() for _, _, m in chans]
+    widths = [m.rows.shape[1] for _, _, m in chans]
+    for t, c, r in zip(t_all[order].tolist(), ch_all[order].tolist(), row_all[order].tolist(),
+                       strict=True):
+        k = widths[c]
+        yield t, 0, c, blobs[c][r * k : (r + 1) * k]

@@ -9,9 +9,16 @@ topic           message type                   content
 /fuse/fix       sensor_msgs/msg/NavSatFix      the estimated position as latitude/longitude/alt,
                                                only when the ENU origin is known (report.json's
                                                ``enu_reference``) and the state has a position
-(inputs)        as ``fuse convert`` writes     the log's streams (Imu, MagneticField, NavSatFix,
-                                               JointState, …) with ``output.mcap_inputs: true``
+(inputs)        as in the input                with ``output.mcap_inputs: true``: the input
+                                               MCAP / rosbag2 topics copied verbatim (schemas,
+                                               encodings, stamps; not /tf, /tf_static), other
+                                               inputs (CSV, ROS 1 bags) as ``fuse convert``
+                                               writes the streams fuse read (Imu, NavSatFix …)
 ==============  =============================  =================================================
+
+The copied inputs are registered first, so reading the file back names their streams as the
+input's (acc, gyr, odom, gnss …); the MCAP reader skips the ``/fuse/`` topics unless mapped, so
+``fuse run CONFIG trajectory.mcap`` replays the run from the one file.
 
 Frames follow REP 103/105: ``frame_id`` (default ``map``) is the ENU world frame, whatever
 ``output.frame`` says for the text files; ``child_frame_id`` (default ``base_link``) is the
@@ -35,12 +42,20 @@ An MCAP metadata record ``fuse`` names the frames, the rate, the ENU origin and 
 from __future__ import annotations
 
 import json
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fusecli.io.mcap_writer import _header, _Msgs, channels, write_channels
+from fusecli.io.mcap_writer import (
+    RawChannel,
+    RawMessages,
+    _header,
+    _Msgs,
+    channels,
+    write_channels,
+)
 from fusecli.log import SensorLog
 from fusecli.results import RunResult
 
@@ -213,26 +228,139 @@ def write_trajectory_mcap(result: RunResult, path: str | Path, *, frame_id: str 
     t = np.asarray(result.t_ns, np.int64)[sel]
     d = _pose_twist(result, sel)
     chans: list[tuple[str, np.ndarray, _Msgs]] = []
-    if len(t):
-        chans.append((TOPICS["odom"], t, _odometry(t, d, frame_id, child_frame_id)))
-        chans.append((TOPICS["tf"], t, _tf(t, d, frame_id, child_frame_id)))
-        if enu_reference and result.position is not None:
-            chans.append((TOPICS["fix"], t, _navsatfix(t, d, enu_reference, child_frame_id)))
-    if inputs and result.raw is not None:
-        chans.extend(channels(result.raw, {}, lenient=True))
-    if not chans:
-        raise ValueError("the result has no samples to write")
-    meta = {"frame_id": frame_id, "child_frame_id": child_frame_id,
+    raw: list[tuple[list[RawChannel], RawMessages]] = []
+    with ExitStack() as stack:
+        if inputs and result.raw is not None:
+            copied = _copy_sources(result.raw.sources, stack)
+            if copied is not None:
+                raw = copied
+            else:  # CSV, ROS 1 bag, stdin …: the streams as fuse read them
+                chans.extend(channels(result.raw, {}, lenient=True))
+        if len(t):
+            chans.append((TOPICS["odom"], t, _odometry(t, d, frame_id, child_frame_id)))
+            chans.append((TOPICS["tf"], t, _tf(t, d, frame_id, child_frame_id)))
+            if enu_reference and result.position is not None:
+                chans.append((TOPICS["fix"], t, _navsatfix(t, d, enu_reference,
+                                                           child_frame_id)))
+        if not chans and not raw:
+            raise ValueError("the result has no samples to write")
+        counts = _write(path, chans, raw, compression, _meta(
+            frame_id, child_frame_id, rate_hz, enu_reference, chans, raw))
+    return counts
+
+
+def _meta(frame_id: str, child_frame_id: str, rate_hz: float | None,
+          enu_reference: dict[str, Any] | None, chans: list, raw: list) -> dict[str, str]:
+    """The ``fuse`` metadata record: frames, rate, origin, topics."""
+    topics = {topic: m.msgtype for topic, _, m in chans}
+    for rc, _ in raw:
+        topics.update({c.topic: c.schema_name for c in rc})
+    return {"frame_id": frame_id, "child_frame_id": child_frame_id,
             "world": "ENU (REP 103)", "orientation": "body-to-world",
             "rate_hz": "every estimate" if rate_hz is None else f"{rate_hz:g}",
-            "topics": json.dumps({topic: m.msgtype for topic, _, m in chans}),
-            "enu_reference": json.dumps(enu_reference or None),
+            "topics": json.dumps(topics), "enu_reference": json.dumps(enu_reference or None),
             "not_estimated": "variance -1 on the covariance diagonal"}
-    write_channels(path, chans, compression=compression, metadata={"fuse": meta})
-    counts: dict[str, int] = {}
+
+
+def _write(path: str | Path, chans: list, raw: list, compression: str,
+           meta: dict[str, str]) -> dict[str, int]:
+    """Write the file; the message count per topic."""
+    counted: list[tuple[list[RawChannel], RawMessages]] = []
+    tally: dict[str, int] = {}
+    for rc, msgs in raw:
+        counted.append((rc, _counting(rc, msgs, tally)))
+    write_channels(path, chans, compression=compression, metadata={"fuse": meta}, raw=counted)
+    counts = dict(tally)
     for topic, stamps, _ in chans:
         counts[topic] = counts.get(topic, 0) + len(stamps)
     return counts
+
+
+def _counting(rc: list[RawChannel], msgs: RawMessages, tally: dict[str, int]) -> RawMessages:
+    for m in msgs:
+        topic = rc[m[2]].topic
+        tally[topic] = tally.get(topic, 0) + 1
+        yield m
+
+
+#: input topics never copied: a second transform tree would fight the estimate's /tf
+_NOT_COPIED = {"/tf", "/tf_static", *TOPICS.values()}
+
+
+def _copy_sources(sources: list[str], stack: ExitStack
+                  ) -> list[tuple[list[RawChannel], RawMessages]] | None:
+    """Verbatim copies of the input files' topics (MCAP files, rosbag2 bags), or None when an
+    input is something else (then the streams are written as ROS 2 messages instead)."""
+    out = []
+    for src in sources:
+        p = Path(src)
+        if not p.exists():
+            return None
+        if p.is_file() and p.suffix.lower() == ".mcap":
+            copied = _mcap_source(p, stack)
+        elif p.is_dir() or p.suffix.lower() == ".db3":
+            copied = _rosbag2_source(p, stack)
+        else:
+            copied = None
+        if copied is None:
+            return None
+        out.append(copied)
+    return out or None
+
+
+def _mcap_source(p: Path, stack: ExitStack) -> tuple[list[RawChannel], RawMessages] | None:
+    from mcap.reader import make_reader
+
+    f = stack.enter_context(p.open("rb"))
+    try:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+    except Exception:  # no summary (a cut file): not copied verbatim
+        return None
+    if summary is None:
+        return None
+    chans, index = [], {}
+    for ch in summary.channels.values():
+        if ch.topic in _NOT_COPIED:
+            continue
+        sc = summary.schemas.get(ch.schema_id)
+        index[ch.id] = len(chans)
+        chans.append(RawChannel(ch.topic, ch.message_encoding, sc.name if sc else "",
+                                sc.encoding if sc else "", bytes(sc.data) if sc else b"",
+                                dict(ch.metadata)))
+
+    def messages() -> RawMessages:
+        for _, ch, msg in reader.iter_messages(log_time_order=True):
+            i = index.get(ch.id)
+            if i is not None:
+                yield msg.log_time, msg.publish_time, i, bytes(msg.data)
+
+    return chans, messages()
+
+
+def _rosbag2_source(p: Path, stack: ExitStack) -> tuple[list[RawChannel], RawMessages] | None:
+    from fusecli.io.bag_reader import _msgdef, bag_kind
+
+    if bag_kind(p) != "ros2":
+        return None
+    from rosbags.rosbag2 import Reader
+
+    bag = stack.enter_context(Reader(p))
+    chans, index, stores = [], {}, {}
+    for conn in bag.connections:
+        if conn.topic in _NOT_COPIED:
+            continue
+        enc, text = _msgdef(conn, "ros2", stores)
+        index[conn.id] = len(chans)
+        chans.append(RawChannel(conn.topic, "cdr", conn.msgtype, enc, text.encode(),
+                                {"offered_qos_profiles": ""}))
+    wanted = [c for c in bag.connections if c.id in index]
+
+    def messages() -> RawMessages:
+        for conn, t, data in bag.messages(connections=wanted):
+            yield t, t, index[conn.id], bytes(data)
+
+    return chans, messages()
 
 
 def trajectory_from_log(log: SensorLog) -> RunResult | None:

@@ -210,3 +210,25 @@ def test_fuse_run_writes_it_staged_and_reports_it(tmp_path, fake_run):
     assert r.code == 0, r.err
     assert not (out / "trajectory.mcap").exists()
     assert "trajectory.mcap" not in read_manifest(out)["files"]
+
+
+def test_mcap_and_rosbag2_inputs_are_copied_verbatim_and_replay(tmp_path):
+    from fusecli.io import read_log
+    from tests.io.test_bag_reader import write_bag
+
+    for kind in ("mcap", "db3"):
+        bag = write_bag(tmp_path / f"in_{kind}", kind)
+        src = next(bag.glob("*.mcap")) if kind == "mcap" else bag
+        res = _planar()
+        res.raw = read_log(src)
+        out = tmp_path / f"replay_{kind}.mcap"
+        counts = write_trajectory_mcap(res, out, rate_hz=None, inputs=True)
+        assert counts["/imu/data"] == 120 and counts["/odom"] == 12 and counts["/fuse/odom"] == N
+        a, b = read_log(src), read_log(out)  # the estimate's /fuse/ topics are not inputs
+        assert sorted(a) == sorted(b), (sorted(a), sorted(b))
+        for k in a:
+            np.testing.assert_array_equal(b[k].t_ns, a[k].t_ns)
+            np.testing.assert_array_equal(b[k].values, a[k].values)
+        assert any("/fuse/odom is an estimate written by fuse" in w for w in b.warnings)
+        frames = {m.header.frame_id for _, m in _mcap_messages(out)["/imu/data"]}
+        assert frames == {"imu"}  # the input's own messages, not re-made ones
