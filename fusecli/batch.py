@@ -317,13 +317,13 @@ class BatchOutcome:
 
 def warm_worker(job: Job | None = None, seconds: float = 3.0) -> float:
     """Load the pipeline in a worker and, given a job, run it on the first seconds of its log
-    into a temporary folder: numba compiles the kernels (or loads them from its file cache)
-    and every writer makes its first call. Returns the seconds it took; a log that cannot be
-    read or run here is left to its task to report."""
+    into a temporary folder: numba loads the compiled kernels from its file cache (or
+    compiles them, when the cache is cold) and every writer makes its first call (matplotlib,
+    rerun …) before the first log. Returns the seconds it took; a log that cannot be read or
+    run here is left to its task to report."""
     t0 = time.perf_counter()
     import fusecli.api
-    import fusecli.engines
-    import fusecli.io.rerun_writer  # loaded for the first log's writing
+    import fusecli.engines  # the estimators of every model
 
     if job is None:
         return time.perf_counter() - t0
@@ -345,14 +345,17 @@ def warm_worker(job: Job | None = None, seconds: float = 3.0) -> float:
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="fuse-warm-") as tmp:
-            res.write(tmp, rerun=job.rerun)  # every writer's first call (kernels, imports)
+            res.write(tmp, rerun=job.rerun)  # every writer's first call (imports, kernels)
     return time.perf_counter() - t0
 
 
 def warm_cluster(client: Any, job: Job | None) -> float:
-    """Warm every worker process: first one per host (it compiles when numba's cache is cold
-    and saves it), then the others at once (they load that cache); workers sharing a process
-    (threads) are warmed once, and not at all in this process. Returns the seconds taken."""
+    """Warm every worker process at once (``warm_worker``); workers sharing a process
+    (threads) are warmed once, and not at all in this process. Returns the seconds taken.
+
+    All at once: with one worker per core a cold numba cache costs one compile's wall time
+    either way (each compiles on its own core), and a warm one is loaded in parallel.
+    """
     t0 = time.perf_counter()
     workers = client.scheduler_info().get("workers", {})
     pids = client.run(os.getpid)
@@ -361,14 +364,8 @@ def warm_cluster(client: Any, job: Job | None) -> float:
         if pids.get(addr) == os.getpid():
             continue  # a thread of this process: its first task warms what it shares with us
         procs.setdefault((str(info.get("host", addr)), pids.get(addr, addr)), addr)
-    lead: dict[str, str] = {}
-    for (host, _pid), addr in procs.items():
-        lead.setdefault(host, addr)
-    rest = [a for a in procs.values() if a not in lead.values()]
-    if lead:
-        client.run(warm_worker, job, workers=list(lead.values()))
-    if rest:
-        client.run(warm_worker, job, workers=rest)
+    if procs:
+        client.run(warm_worker, job, workers=list(procs.values()))
     return time.perf_counter() - t0
 
 
