@@ -205,8 +205,8 @@ def run_job(job: Job) -> dict[str, Any]:
             mapping = load_input_mapping(job.mapping)
         result = run(cfg, [job.log], calibration=job.calibration, mapping=mapping)
         result.inputs = [i for i in (job.config, job.log, mapping, job.calibration) if i]
-        result.write(job.outdir, rerun=job.rerun, command=job.command)
-        report = result.report
+        written = result.write(job.outdir, rerun=job.rerun, command=job.command)
+        report = json.loads(Path(written["report"]).read_text())  # as a skipped row reads it
     except FuseError as err:
         row.update(status="failed", error=f"{err.kind}: {err.one_line()}")
         row["task_s"] = time.perf_counter() - t0
