@@ -223,6 +223,12 @@ class Result:
     inputs: list[Any] = field(default_factory=list)  #: files read (never overwritten)
     _frame: Any = field(default=None, repr=False)
 
+    def __repr__(self) -> str:
+        r = self.result
+        return (f"Result(model={self.config.model_name!r}, samples={r.n}, "
+                f"states={list(r.state_names)}, sensors={list(r.sensors)}, "
+                f"warnings={len(r.warnings)})")
+
     @property
     def report(self) -> dict[str, Any]:
         """The dict written as report.json (timings, NIS and rejections per sensor, rests …)."""
@@ -287,7 +293,15 @@ def run(config: Config | str | Path | Mapping[str, Any], log: Any, *,
         mapping: str | Path | Mapping[str, Any] | None = None,
         set: Mapping[str, Any] | None = None,
         progress: Say | None = None, **overrides: Any) -> Result:
-    """Run the config's models and filter over a log; see the module docstring."""
+    """Run the config's models and filter over a log (``fuse run`` without writing).
+
+    ``config``: a path, YAML text, a dict of sections or a Config. ``log``: a path, a list
+    of paths (one log), a canonical DataFrame or a SensorLog. ``calibration``: a ``fuse
+    calibrate`` file or a Calibration from ``fusecli.calibrate``. ``mapping``: the
+    ``--input`` layout (path or dict). ``set`` / ``**overrides``: ``--set`` keys
+    (``filter__smoother="none"``). ``progress``: called with each progress message.
+    Returns a Result; user mistakes raise ``fusecli.FuseError`` subclasses.
+    """
     cfg = as_config(config, override_strings(set, **overrides))
     logs = _log_arg(log)
     calib_arg: Any = calibration
