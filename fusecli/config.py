@@ -24,7 +24,8 @@ Run config sections (all optional except ``model``; defaults make short configs 
     output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
                   recording's time series), tum: true, csv: true, covariance: diag|full,
                   mcap: true (trajectory.mcap), mcap_rate: 20|null Hz, mcap_inputs: false,
-                  mcap_frame_id: map, mcap_child_frame_id: base_link
+                  mcap_frame_id: map, mcap_child_frame_id: base_link,
+                  plots: true (report.html), rerun_signals: display|full|off
 
 A calibrate config (``fuse calibrate --config``) has the sections ``calibrate`` and ``input``.
 ``--set filter.type=ukf`` overrides any key of a run config (the value is YAML).
@@ -64,6 +65,10 @@ ATTITUDE_FORMS = ("multiplicative", "additive_projection", "additive_virtual")
 UKF_POINTS = ("unscented", "cubature")
 RESAMPLING = ("systematic", "stratified", "residual", "multinomial")
 COVARIANCE = ("diag", "full")
+RERUN_SIGNALS = ("display", "full", "off")
+#: default rate [Hz] of the recording's time series: 1 h of a 400 Hz log stays ~150 MB
+#: (every sample: 620 MB); ``output.rerun_rate: full`` keeps every sample
+DISPLAY_RATE_HZ = 100.0
 INPUT_FORMATS = ("auto", "canonical", "csv", "sfapp", "mcap")
 #: engines that are not registry models
 ENGINE_MODELS = ("attitude",)
@@ -115,7 +120,9 @@ SCHEMA: dict[str, dict[str, str]] = {
                   "ess_threshold": "resample when ESS < threshold·N, in (0, 1]",
                   "seed": "random seed (≥ 0)"},
     "output": {"rate": "output rate [Hz] (null: every estimate)", "frame": "ENU or NED",
-               "rerun": "write recording.rrd", "rerun_rate": "thin the recording [Hz]",
+               "rerun": "write recording.rrd",
+               "rerun_rate": f"display rate of the recording's series [Hz] (default "
+                             f"{DISPLAY_RATE_HZ:g}; full or null: every sample)",
                "tum": "write trajectory.tum", "csv": "write trajectory.csv",
                "covariance": "diag or full covariance per output row",
                "mcap": "write trajectory.mcap (ROS 2 Odometry, /tf, NavSatFix)",
@@ -123,7 +130,10 @@ SCHEMA: dict[str, dict[str, str]] = {
                             "null: every estimate)",
                "mcap_inputs": "copy the log's streams into trajectory.mcap",
                "mcap_frame_id": "world frame id in trajectory.mcap",
-               "mcap_child_frame_id": "body frame id in trajectory.mcap"},
+               "mcap_child_frame_id": "body frame id in trajectory.mcap",
+               "plots": "write report.html (static plots, matplotlib)",
+               "rerun_signals": "raw/calibrated signals in the recording: display (at "
+                                "rerun_rate), full (every sample) or off"},
     "calibrate": {"standstill": "rest detector options", "noise": "known sensor noise",
                   "gravity": "local gravity [m/s²]", "mag_field": "field magnitude [µT]",
                   "vehicle": "wheel geometry", "allan_min_s": "shortest rest for Allan [s]"},
@@ -166,10 +176,11 @@ DEFAULTS: dict[str, Any] = {
     "calibration": {"file": None, "auto": False},
     "filter": {"type": "ekf", "smoother": "none", "max_dt": 1.0, "init": {},
                "attitude": "multiplicative", "ukf": {}, "pf": {}},
-    "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": None, "tum": True,
+    "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": DISPLAY_RATE_HZ,
+               "tum": True,
                "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 20.0,
                "mcap_inputs": False, "mcap_frame_id": "map",
-               "mcap_child_frame_id": "base_link"},
+               "mcap_child_frame_id": "base_link", "plots": True, "rerun_signals": "display"},
 }
 
 
@@ -518,7 +529,7 @@ class OutputConfig:
     rate: float | None = None
     frame: str = "ENU"
     rerun: bool = True
-    rerun_rate: float | None = None  # thin the recording's time series to this rate [Hz]
+    rerun_rate: float | None = DISPLAY_RATE_HZ  # recording's series rate [Hz]; None: full
     tum: bool = True
     csv: bool = True
     covariance: str = "diag"
@@ -527,6 +538,8 @@ class OutputConfig:
     mcap_inputs: bool = False
     mcap_frame_id: str = "map"
     mcap_child_frame_id: str = "base_link"
+    plots: bool = True  # report.html (fusecli.io.report_html)
+    rerun_signals: str = "display"  # raw/calibrated signals: display rate, full or off
     where: Mapping[str, str] = field(default_factory=lambda: _frozen({}), compare=False)
 
 
@@ -861,7 +874,7 @@ def _output(tree: YDict) -> OutputConfig:
         rate=_rate(o, "rate"),
         frame=choice(o, "frame", o.get("frame", d.frame), FRAMES),
         rerun=boolean(o, "rerun", o.get("rerun", d.rerun)),
-        rerun_rate=_rate(o, "rerun_rate"),
+        rerun_rate=_rerun_rate(o),
         tum=boolean(o, "tum", o.get("tum", d.tum)),
         csv=boolean(o, "csv", o.get("csv", d.csv)),
         covariance=choice(o, "covariance", o.get("covariance", d.covariance), COVARIANCE),
@@ -870,8 +883,20 @@ def _output(tree: YDict) -> OutputConfig:
         mcap_inputs=boolean(o, "mcap_inputs", o.get("mcap_inputs", d.mcap_inputs)),
         mcap_frame_id=_frame_id(o, "mcap_frame_id", d.mcap_frame_id),
         mcap_child_frame_id=_frame_id(o, "mcap_child_frame_id", d.mcap_child_frame_id),
+        plots=boolean(o, "plots", o.get("plots", d.plots)),
+        rerun_signals=choice(o, "rerun_signals", o.get("rerun_signals", d.rerun_signals),
+                             RERUN_SIGNALS),
         where=key_wheres(o),
     )
+
+
+def _rerun_rate(o: YDict) -> float | None:
+    """``output.rerun_rate``: Hz, or ``full``/null for every sample (absent: the default)."""
+    if "rerun_rate" not in o:
+        return DISPLAY_RATE_HZ
+    if isinstance(o["rerun_rate"], str) and o["rerun_rate"].strip().lower() == "full":
+        return None
+    return _rate(o, "rerun_rate")
 
 
 def _frame_id(o: YDict, key: str, default: str) -> str:
@@ -929,10 +954,10 @@ def _validate(tree: YDict, source: str) -> Config:
                           "it would be ignored", where=filt.at("memory_budget"),
                           hint="remove filter.memory_budget")
     out = _output(tree)
-    if out.rerun_rate is not None and not out.rerun:
-        raise ConfigError("output.rerun_rate thins the recording, but output.rerun is false",
-                          where=out.where.get("rerun_rate", source),
-                          hint="remove rerun_rate or set rerun: true")
+    for key in ("rerun_rate", "rerun_signals"):  # set by the user, for no recording
+        if key in out.where and not out.rerun:
+            raise ConfigError(f"output.{key} shapes the recording, but output.rerun is false",
+                              where=out.where[key], hint=f"remove {key} or set rerun: true")
     mcap_keys = [k for k in ("mcap_inputs", "mcap_rate", "mcap_frame_id", "mcap_child_frame_id")
                  if k in out.where]  # set by the user, for no trajectory.mcap
     if not out.mcap and mcap_keys:

@@ -21,6 +21,7 @@ from fusecli.config import Config
 from fusecli.engines import get_engine
 from fusecli.errors import ConfigError
 from fusecli.io import read_log
+from fusecli.io.describe import column_descriptions, run_description, sensor_summaries
 from fusecli.io.staging import MANIFEST, Staging
 from fusecli.io.trajectory import write_trajectory_csv, write_tum
 from fusecli.log import SensorLog
@@ -136,9 +137,10 @@ def run(cfg: Config, logs: list[str] | SensorLog, *, calibration: Any = None,
         else None,
         "calibration": None if calib is None else _calibration_summary(calib),
         "rest_intervals_s": [[a * 1e-9, b * 1e-9] for a, b in result.rests],
-        "sensors": {k: v.summary() for k, v in result.sensors.items()},
+        "sensors": sensor_summaries(result),  # the gate as probability and χ² threshold
         "timings": timings,
     })
+    result.report.update(run_description(result, cfg))  # version, resolved config, --set, frame
     return result
 
 
@@ -264,17 +266,29 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
                 write_trajectory_csv(result, stage.path("trajectory.csv"))
             if has_pose:
                 write_tum(result, stage.path("trajectory.tum"))
+            if plots:  # report.html (output.plots): matplotlib, after the text, in this thread
+                from fusecli.io.report_html import write_report_html
+
+                t_plots = time.perf_counter()
+                write_report_html(result, stage.path("report.html"), title=cfg.source,
+                                  world=cfg.output.frame)
+                result.report["timings"]["plots_s"] = time.perf_counter() - t_plots
 
         has_pose = cfg.output.tum and (result.quaternion is not None
                                        or result.position is not None)
-        for name in ("trajectory.csv",) * cfg.output.csv + ("trajectory.tum",) * has_pose:
+        plots = cfg.output.plots and result.n > 0
+        for name in ("trajectory.csv",) * cfg.output.csv + ("trajectory.tum",) * has_pose \
+                + ("report.html",) * plots:
             stage.path(name)  # create the staged names before the thread uses them
         text = pool.submit(text_files)
         if rerun and cfg.output.rerun:
             from fusecli.io.rerun_writer import write_recording
 
+            t_rrd = time.perf_counter()
             if write_recording(result, stage.path("recording.rrd"), title=cfg.source,
-                               max_rate_hz=cfg.output.rerun_rate):
+                               max_rate_hz=cfg.output.rerun_rate,
+                               signals=cfg.output.rerun_signals):
+                result.report["timings"]["rerun_s"] = time.perf_counter() - t_rrd
                 written["recording"] = str(out / "recording.rrd")
             else:
                 stage.discard("recording.rrd")
@@ -289,10 +303,15 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
             written["trajectory"] = str(out / "trajectory.csv")
         if has_pose:
             written["tum"] = str(out / "trajectory.tum")
+        if plots:
+            written["plots"] = str(out / "report.html")
         result.report["timings"]["write_s"] = time.perf_counter() - t0
         result.report["run"] = stage.run_id
         result.report["warnings"] = list(result.warnings)
         result.report["outputs"] = dict(written)
+        if cfg.output.csv:  # unit, frame and meaning of each trajectory.csv column
+            result.report["columns"] = column_descriptions(
+                result, model=cfg.model_name, params=cfg.model_params, world=cfg.output.frame)
         stage.path("report.json").write_text(json.dumps(_jsonable(result.report), indent=2))
         written["report"] = str(out / "report.json")
     written["manifest"] = str(out / MANIFEST)

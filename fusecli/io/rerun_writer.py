@@ -1,10 +1,20 @@
 """Write a ``fuse run`` result (:class:`~fusecli.results.RunResult`) as a Rerun ``.rrd`` recording.
 
-Everything time-varying sits on one timestamp timeline ``time`` (the run's int64 ns stamps as
-``datetime64[ns]``; for simulated or app logs the epoch is arbitrary, so the viewer shows dates
-near 1970). Data is sent column-wise (``send_columns``) in chunks of at most ``CHUNK_ROWS``
-rows: no per-sample Python loop. Time series keep full resolution; only the static 3-D path is
-decimated to at most ``MAX_PATH_POINTS`` points.
+Everything time-varying sits on one timeline ``time``: for logs with epoch stamps (|t| > 1e6
+s) a timestamp timeline (the int64 ns stamps as ``datetime64[ns]``, shown as dates); for
+other logs (simulated, app or device-clock logs) a duration timeline in **seconds from the
+start** (the first stamp of the run or its log: shown as ``+12.345 s``, not as a 1970 date).
+Data is sent column-wise (``send_columns``) in chunks of at most ``CHUNK_ROWS`` rows: no
+per-sample Python loop.
+
+Display rate: ``write_recording(max_rate_hz=…)`` (``output.rerun_rate``, default
+``fusecli.config.DISPLAY_RATE_HZ`` = 100 Hz in ``fuse run``) keeps at most one sample per
+1/rate of every time series (the first of each bin; NIS keeps the largest of each bin, and
+every rejected update is kept) — 1 h at 400 Hz: ~150 MB instead of 620 MB. ``None``
+(``output.rerun_rate: full``) keeps every sample. ``signals`` (``output.rerun_signals``)
+decides the raw/calibrated signals: ``display`` (at that rate), ``full`` (every sample, even
+when the rest is thinned) or ``off``. The static 3-D path is decimated to at most
+``MAX_PATH_POINTS`` points.
 
 Entity layout (names of streams, sensors and biases are escaped with
 ``rr.escape_entity_path_part`` when they hold ``/`` or other special characters):
@@ -38,6 +48,9 @@ entity                                      content
                                             exist), ``yaw [deg]`` of a planar one without a
                                             heading state (the course of ``vx vy``)
 ``truth/<name>_rpy``                        the same of each 4-column (quaternion) truth
+``reference/device_orientation``            the log's own orientation stream ``ori`` (a
+                                            device's estimate, a loose reference, not truth)
+``reference/device_orientation_rpy``        its roll / pitch / yaw [deg]
 ``estimate/bias/<name>``                    series ``x y z``, ``x+σ …``, ``x−σ …`` of
                                             ``biases[name]`` (mean bold, band faint)
 ``innovations/<sensor>/nis``                NIS per update attempt
@@ -58,6 +71,8 @@ time-series views on the right: *Estimate* (one plot per state group, with truth
 series has the group's name; roll / pitch / yaw beside the truth's), *Biases ±σ*,
 *Innovations / NIS* (NIS, gate, rejected), *Signals* (raw and calibrated of one stream in one
 plot), *Stand-still* and *Run* (report and warnings). Every plot starts showing the whole run.
+A truth series named like the log's own reference (``ori``, when report.json's
+``reference_orientation`` says so) is logged under ``reference/`` and labelled for what it is.
 """
 
 from __future__ import annotations
@@ -65,7 +80,6 @@ from __future__ import annotations
 import contextvars
 import json
 import os
-import re
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -76,6 +90,16 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from fusecli.io.atomic import atomic_path
+from fusecli.io.series import (
+    REFERENCES,
+    is_reference,
+    state_groups,
+    thin_rows,
+    truth_quaternions,
+)
+from fusecli.io.series import attitude_names as _attitude_names
+from fusecli.io.series import attitude_series as attitude_series
+from fusecli.io.series import is_position_truth as _is_position_truth
 from fusecli.results import RunResult
 
 #: Values of the ``RERUN`` environment variable that turn writing off. The SDK itself accepts
@@ -84,18 +108,16 @@ OFF_VALUES = frozenset({"off", "0", "false", "no"})
 #: Rows per chunk sent with ``send_columns`` (keeps chunks a few MB for lazy loading).
 CHUNK_ROWS = 100_000
 _MAX_RATE: contextvars.ContextVar[float | None] = contextvars.ContextVar("max_rate", default=None)
+#: None: timestamp timeline (epoch stamps); an int: the stamp of ``time`` = 0 (duration timeline)
+_T0: contextvars.ContextVar[int | None] = contextvars.ContextVar("t0", default=None)
+#: entity prefix of the log's own references (``truth`` entries that are not truth)
+REFERENCE_PREFIX = "reference"
+SIGNALS = ("display", "full", "off")
 #: Most points of the static 3-D path line strip.
 MAX_PATH_POINTS = 100_000
 TIMELINE = "time"
 
 _AXIS_COLORS = {"x": (230, 70, 70), "y": (70, 170, 70), "z": (70, 110, 230), "w": (140, 140, 140)}
-_GROUP_LABELS = {
-    "p": "position", "pos": "position", "v": "velocity", "vel": "velocity",
-    "a": "acceleration", "acc": "acceleration", "q": "quaternion", "omega": "angular_velocity",
-    "w": "angular_velocity", "bacc": "bias_acc", "ba": "bias_acc", "bgyro": "bias_gyro",
-    "bg": "bias_gyro", "bgyr": "bias_gyro", "bmag": "bias_mag",
-}
-_STATE_RE = re.compile(r"^(?P<prefix>[A-Za-z][A-Za-z0-9]*?)_?(?P<axis>[wxyz])$")
 
 
 def rerun_disabled() -> bool:
@@ -105,36 +127,50 @@ def rerun_disabled() -> bool:
 
 def write_recording(
     result: RunResult, path: str | Path, *, app_id: str = "fuse", title: str | None = None,
-    max_rate_hz: float | None = None,
+    max_rate_hz: float | None = None, signals: str = "display",
 ) -> bool:
     """Write ``result`` to ``path`` (.rrd, atomically); False, writing nothing, if Rerun is off.
 
     ``max_rate_hz`` thins every time series to at most that many samples per second (the
-    first sample of each 1/max_rate bin) — for long logs whose full-rate recording would be
-    large; None keeps full resolution.
+    first sample of each 1/max_rate bin; NIS the largest) — ``fuse run`` uses
+    ``output.rerun_rate`` (100 Hz unless set); None keeps full resolution. ``signals``:
+    the raw/calibrated signals at that rate (``display``), at every sample (``full``) or not
+    at all (``off``).
     """
+    if signals not in SIGNALS:
+        raise ValueError(f"signals must be one of {SIGNALS}, not {signals!r}")
     if rerun_disabled():
         return False
-    token = _MAX_RATE.set(max_rate_hz)
+    tokens = (_MAX_RATE.set(max_rate_hz), _T0.set(time_origin(result)))
     try:
-        return _write(result, path, app_id, title)
+        return _write(result, path, app_id, title, signals)
     finally:
-        _MAX_RATE.reset(token)
+        _T0.reset(tokens[1])
+        _MAX_RATE.reset(tokens[0])
+
+
+def time_origin(r: RunResult) -> int | None:
+    """The stamp shown as 0 s (first stamp of the run and its logs), or None for epoch stamps
+    (a timestamp timeline)."""
+    from fusecli.io.trajectory import epoch_stamps
+
+    firsts = [int(r.t_ns[0])] if r.n else []
+    for log in (r.raw, r.calibrated):
+        firsts += [int(s.t_ns[0]) for _, s in (log.items() if log is not None else ())
+                   if len(s)]
+    if not firsts:
+        return 0
+    t0 = min(firsts)
+    return None if epoch_stamps(np.array([t0, max(firsts)], np.int64)) else t0
 
 
 def _thin(t_ns: np.ndarray) -> np.ndarray | None:
     """Indices keeping at most one sample per 1/max_rate bin, or None (keep all)."""
-    rate = _MAX_RATE.get()
-    if rate is None or len(t_ns) < 2:
-        return None
-    span = (int(t_ns[-1]) - int(t_ns[0])) * 1e-9
-    if len(t_ns) <= rate * span * 1.05:
-        return None
-    b = np.floor((t_ns - t_ns[0]) * (1e-9 * rate)).astype(np.int64)
-    return np.flatnonzero(np.concatenate(([True], np.diff(b) > 0)))
+    return thin_rows(np.asarray(t_ns, np.int64), _MAX_RATE.get())
 
 
-def _write(result: RunResult, path: str | Path, app_id: str, title: str | None) -> bool:
+def _write(result: RunResult, path: str | Path, app_id: str, title: str | None,
+           signals: str) -> bool:
     rec = rr.RecordingStream(app_id, recording_id=uuid.uuid4().hex)
     if not rr.is_enabled(rec):  # the SDK decided otherwise (e.g. a value fuse does not know)
         return False
@@ -143,7 +179,7 @@ def _write(result: RunResult, path: str | Path, app_id: str, title: str | None) 
             rec.save(tmp)
             if title:
                 rec.send_recording_name(title)
-            _log_result(rec, result)
+            _log_result(rec, result, signals)
             rec.send_blueprint(build_blueprint(result), make_active=True, make_default=True)
             rec.flush()
         finally:
@@ -161,26 +197,6 @@ def entity_part(name: str) -> str:
     return str(rr.escape_entity_path_part(name))
 
 
-def state_groups(state_names: Sequence[str]) -> dict[str, list[tuple[int, str]]]:
-    """Group state columns by name: ``{label: [(column index, component name), …]}``."""
-    by_prefix: dict[str, list[tuple[int, str]]] = {}
-    for i, name in enumerate(state_names):
-        m = _STATE_RE.match(name)
-        key = m.group("prefix") if m else name
-        by_prefix.setdefault(key, []).append((i, m.group("axis") if m else name))
-    groups: dict[str, list[tuple[int, str]]] = {}
-    for prefix, members in by_prefix.items():
-        if len(members) < 2:  # a lone "vx" or "psi" keeps its own name
-            i = members[0][0]
-            groups[state_names[i]] = [(i, state_names[i])]
-            continue
-        label = _GROUP_LABELS.get(prefix, prefix)
-        if label in groups:
-            label = prefix
-        groups[label] = members
-    return groups
-
-
 def _truth_components(name: str, k: int) -> list[str]:
     if k == 4:
         return ["w", "x", "y", "z"]
@@ -191,16 +207,16 @@ def _truth_components(name: str, k: int) -> list[str]:
     return [f"{name}[{i}]" for i in range(k)]
 
 
-def _is_position_truth(name: str, values: np.ndarray) -> bool:
-    return name.lower() in {"position", "pos", "p"} and values.ndim == 2 and values.shape[1] == 3
-
-
 # ---------------------------------------------------------------------------------------------
 # Column-wise sending
 
 
 def _time(t_ns: np.ndarray) -> rr.TimeColumn:
-    return rr.TimeColumn(TIMELINE, timestamp=np.asarray(t_ns, np.int64).astype("datetime64[ns]"))
+    t0 = _T0.get()
+    t = np.asarray(t_ns, np.int64)
+    if t0 is None:
+        return rr.TimeColumn(TIMELINE, timestamp=t.astype("datetime64[ns]"))
+    return rr.TimeColumn(TIMELINE, duration=(t - t0).astype("timedelta64[ns]"))
 
 
 def _send(
@@ -269,20 +285,25 @@ def _constant_line(
 # What gets logged
 
 
-def _log_result(rec: rr.RecordingStream, r: RunResult) -> None:
+def _log_result(rec: rr.RecordingStream, r: RunResult, signals: str = "display") -> None:
     _log_world(rec, r)
-    for kind, log in (("raw", r.raw), ("calibrated", r.calibrated)):
-        if log is None:
-            continue
-        alpha = 110 if kind == "raw" else 255
-        for name, s in log.items():
-            if len(s) == 0:
+    token = _MAX_RATE.set(None) if signals == "full" else None
+    try:
+        for kind, log in (("raw", r.raw), ("calibrated", r.calibrated)):
+            if log is None or signals == "off":
                 continue
-            entity = f"signals/{kind}/{entity_part(name)}"
-            unit = f" [{s.unit}]" if s.unit else ""
-            _lines(rec, entity, [f"{kind} {c}{unit}" for c in s.components],
-                   colors=_axis_colors(s.components, alpha), aggregation="MinMax")
-            _scalars(rec, entity, s.t_ns, s.values)
+            alpha = 110 if kind == "raw" else 255
+            for name, s in log.items():
+                if len(s) == 0:
+                    continue
+                entity = f"signals/{kind}/{entity_part(name)}"
+                unit = f" [{s.unit}]" if s.unit else ""
+                _lines(rec, entity, [f"{kind} {c}{unit}" for c in s.components],
+                       colors=_axis_colors(s.components, alpha), aggregation="MinMax")
+                _scalars(rec, entity, s.t_ns, s.values)
+    finally:
+        if token is not None:
+            _MAX_RATE.reset(token)
     _log_estimate(rec, r)
     _log_attitude(rec, r)
     _log_innovations(rec, r)
@@ -290,8 +311,8 @@ def _log_result(rec: rr.RecordingStream, r: RunResult) -> None:
     for name, (t, v) in r.truth.items():
         v = np.asarray(v, np.float64).reshape(len(t), -1)
         comps = _truth_components(name, v.shape[1])
-        entity = f"truth/{entity_part(name)}"
-        _lines(rec, entity, [f"truth {c}" for c in comps], width=1.0,
+        entity, label = truth_entity(r, name), truth_label(r, name)
+        _lines(rec, entity, [f"{label} {c}" for c in comps], width=1.0,
                colors=[(120, 120, 120, 200)] * len(comps) if v.shape[1] > 3 else None)
         _scalars(rec, entity, np.asarray(t, np.int64), v)
     _log_run(rec, r)
@@ -320,14 +341,20 @@ def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
     if r.quaternion is not None or pos is not None:
         axis = max(0.3, 0.08 * extent) if pos is not None else 1.0
         rec.log("world/body", rr.TransformAxes3D(axis), static=True)
-        xyzw = None if r.quaternion is None else np.asarray(r.quaternion)[:, [1, 2, 3, 0]]
+        keep = _thin(r.t_ns)
+        rows = slice(None) if keep is None else keep
+        t_body = np.asarray(r.t_ns)[rows]
+        xyzw = None if r.quaternion is None else np.asarray(r.quaternion)[rows][:, [1, 2, 3, 0]]
+        pos = None if pos is None else pos[rows]
         if xyzw is not None and pos is not None:
-            _send(rec, "world/body", r.t_ns,
+            _send(rec, "world/body", t_body,
                   lambda q, p: rr.Transform3D.columns(quaternion=q, translation=p), xyzw, pos)
         elif xyzw is not None:  # attitude only: the body turns at the origin
-            _send(rec, "world/body", r.t_ns, lambda q: rr.Transform3D.columns(quaternion=q), xyzw)
+            _send(rec, "world/body", t_body, lambda q: rr.Transform3D.columns(quaternion=q),
+                  xyzw)
         else:
-            _send(rec, "world/body", r.t_ns, lambda p: rr.Transform3D.columns(translation=p), pos)
+            _send(rec, "world/body", t_body, lambda p: rr.Transform3D.columns(translation=p),
+                  pos)
     if r.gnss_enu is not None and len(r.gnss_enu[0]):
         rec.log("world/gnss", rr.Points3D(np.asarray(r.gnss_enu[1], np.float64)[:, :3],
                                           colors=[(40, 180, 220)], radii=[-2.0]), static=True)
@@ -389,38 +416,25 @@ def _log_estimate(rec: rr.RecordingStream, r: RunResult) -> None:
 ATTITUDE_ENTITY = "estimate/attitude"
 
 
-def _attitude_names(r: RunResult) -> list[str] | None:
-    """Names of the roll/pitch/yaw series logged, or None (none is logged)."""
-    from fusecli.heading import HEADING_STATES
-
-    if r.quaternion is None or not r.n or {"phi", "theta", "psi"} <= set(r.state_names):
-        return None
-    q = np.asarray(r.quaternion, np.float64)
-    if not np.any(q[:, 1:3]):  # planar: the heading alone, unless a state already holds it
-        if set(HEADING_STATES) & set(r.state_names):
-            return None
-        return ["yaw [deg]"]
-    return ["roll [deg]", "pitch [deg]", "yaw [deg]"]
+def truth_entity(r: RunResult, name: str, suffix: str = "") -> str:
+    """Entity of a truth series: ``truth/<name>``, or ``reference/<what>`` for the log's own
+    loose reference (the device's orientation ``ori``)."""
+    if is_reference(r, name):
+        return f"{REFERENCE_PREFIX}/{entity_part(_REFERENCE_PARTS[name] + suffix)}"
+    return f"truth/{entity_part(name + suffix)}"
 
 
-def attitude_series(r: RunResult) -> tuple[list[str], np.ndarray] | None:
-    """Names and (N, k) values [deg] of the roll/pitch/yaw series logged, or None (present)."""
-    from fusecli.heading import roll_pitch_yaw
-
-    names = _attitude_names(r)
-    if names is None:
-        return None
-    rpy = roll_pitch_yaw(np.asarray(r.quaternion, np.float64))
-    return names, np.degrees(rpy[:, 3 - len(names):])
+def truth_label(r: RunResult, name: str) -> str:
+    """Series-name prefix of a truth series (``truth``, or what the reference is)."""
+    return REFERENCES[name] if is_reference(r, name) else "truth"
 
 
-def _truth_quaternions(r: RunResult) -> list[str]:
-    return [n for n, (t, v) in r.truth.items()
-            if np.asarray(v).reshape(len(t), -1).shape[1] == 4 and not _is_position_truth(n, v)]
+#: entity names of the references (fusecli.io.series.REFERENCES)
+_REFERENCE_PARTS = {"ori": "device_orientation"}
 
 
 def _log_attitude(rec: rr.RecordingStream, r: RunResult) -> None:
-    from fusecli.heading import roll_pitch_yaw
+    from fusecli.io.series import roll_pitch_yaw
 
     series = attitude_series(r)
     if series is None:
@@ -431,12 +445,12 @@ def _log_attitude(rec: rr.RecordingStream, r: RunResult) -> None:
     _scalars(rec, ATTITUDE_ENTITY, r.t_ns, values)
     if len(names) < 3:
         return
-    for name in _truth_quaternions(r):
+    for name in truth_quaternions(r):
         t, v = r.truth[name]
         q = np.asarray(v, np.float64).reshape(len(t), 4)
         ok = np.isfinite(q).all(axis=1) & (np.linalg.norm(q, axis=1) > 0)
-        entity = f"truth/{entity_part(name + '_rpy')}"
-        _lines(rec, entity, [f"truth {c}" for c in names], width=1.0,
+        entity = truth_entity(r, name, "_rpy")
+        _lines(rec, entity, [f"{truth_label(r, name)} {c}" for c in names], width=1.0,
                colors=[(*c[:3], 120) for c in colors])
         _scalars(rec, entity, np.asarray(t, np.int64)[ok], np.degrees(roll_pitch_yaw(q[ok])))
 
@@ -450,14 +464,28 @@ def _log_innovations(rec: rr.RecordingStream, r: RunResult) -> None:
         nis = np.asarray(s.nis, np.float64)
         _lines(rec, f"{base}/nis", [f"NIS {name} (dof {s.dof})"], colors=[(60, 60, 200, 255)],
                aggregation="Max")
-        _scalars(rec, f"{base}/nis", t, nis)
+        keep = _thin(t)
+        if keep is None:
+            _scalars(rec, f"{base}/nis", t, nis)
+        else:  # the largest NIS of each display bin (a spike is never thinned away)
+            with np.errstate(invalid="ignore"):
+                peak = np.fmax.reduceat(nis, keep)
+            token = _MAX_RATE.set(None)
+            try:
+                _scalars(rec, f"{base}/nis", t[keep], peak)
+            finally:
+                _MAX_RATE.reset(token)
         _constant_line(rec, f"{base}/gate", t, float(s.gate), f"χ² gate {float(s.gate):.3g}")
         rejected = np.asarray(s.rejected, bool)
         if rejected.any():
             rec.log(f"{base}/rejected", rr.SeriesPoints(
                 names=[f"rejected ({int(rejected.sum())})"], colors=[(220, 30, 30)],
                 markers=["cross"], marker_sizes=[4.0]), static=True)
-            _scalars(rec, f"{base}/rejected", t[rejected], nis[rejected])
+            token = _MAX_RATE.set(None)  # every rejected update, whatever the display rate
+            try:
+                _scalars(rec, f"{base}/rejected", t[rejected], nis[rejected])
+            finally:
+                _MAX_RATE.reset(token)
         if s.innovation is not None:
             inn = np.asarray(s.innovation, np.float64).reshape(t.size, -1)
             comps = list(s.innovation_names) or [f"{name}[{i}]" for i in range(inn.shape[1])]
@@ -564,13 +592,17 @@ def build_blueprint(r: RunResult) -> rrb.Blueprint:
             part = entity_part(label)
             ents = [f"estimate/state/{part}", f"estimate/filtered/{part}"]
             if label in r.truth:
-                ents.append(f"truth/{part}")
+                ents.append(truth_entity(r, label))
                 truth_used.add(label)
             views.append(_series_view(label, ents))
         if _attitude_names(r) is not None:
             views.append(_series_view("roll / pitch / yaw", [ATTITUDE_ENTITY, *(
-                f"truth/{entity_part(n + '_rpy')}" for n in _truth_quaternions(r))]))
-        rest = [f"truth/{entity_part(n)}" for n in r.truth if n not in truth_used]
+                truth_entity(r, n, "_rpy") for n in truth_quaternions(r))]))
+        rest = [truth_entity(r, n) for n in r.truth if n not in truth_used]
+        refs = [e for e in rest if e.startswith(f"{REFERENCE_PREFIX}/")]
+        if refs:
+            views.append(_series_view("reference (the log's own estimate)", refs))
+        rest = [e for e in rest if e not in refs]
         if rest:
             views.append(_series_view("truth", rest))
         if r.std is not None:

@@ -1,7 +1,10 @@
 """Trajectory files: fuse's CSV (state + ``std_`` columns) and the TUM format read by evo.
 
-* ``trajectory.csv`` — ``t`` (seconds, or ``t_ns`` for epoch stamps), the named state columns
-  (``qw qx qy qz`` body-to-world, ``x y z``, biases, …), then ``std_<name>`` for each state.
+* ``trajectory.csv`` — ``t`` (seconds, on the log's own time axis) always; then ``t_ns``
+  (the exact int64 stamp) when the log has epoch stamps (|t| > 1e6 s, where float seconds no
+  longer hold every nanosecond); the named state columns (``qw qx qy qz`` body-to-world,
+  ``x y z``, biases, …), then ``std_<name>`` for each state. Plain CSV: one header line, no
+  comments; the unit and frame of every column are in report.json (``columns``).
 * ``trajectory.tum`` — ``t tx ty tz qx qy qz qw`` separated by spaces, t in seconds, the
   body-to-world pose (position zero when the model has none), as evo's ``file_interface``
   reads it. Planar models carry the yaw quaternion of their heading (``RunResult.quaternion``,
@@ -26,11 +29,22 @@ from fusecli.results import RunResult
 _MAX_T_SECONDS = 1.0e6
 
 
+def epoch_stamps(t_ns: np.ndarray) -> bool:
+    """True when stamps are too large for float seconds to keep every nanosecond (epoch)."""
+    return bool(t_ns.size) and max(abs(int(t_ns[0])), abs(int(t_ns[-1]))) > _MAX_T_SECONDS * 1e9
+
+
+def time_columns(result: RunResult) -> list[str]:
+    """The time columns of trajectory.csv: ``t`` [s], plus ``t_ns`` for epoch stamps."""
+    return ["t", "t_ns"] if epoch_stamps(result.t_ns) else ["t"]
+
+
 def trajectory_table(result: RunResult) -> pa.Table:
     """The trajectory as an Arrow table: time, states, then their standard deviations."""
     t = result.t_ns
-    use_ns = t.size and max(abs(int(t[0])), abs(int(t[-1]))) > _MAX_T_SECONDS * 1e9
-    cols: dict[str, np.ndarray] = {"t_ns" if use_ns else "t": t if use_ns else t * 1e-9}
+    cols: dict[str, np.ndarray] = {"t": t * 1e-9}
+    if epoch_stamps(t):
+        cols["t_ns"] = t
     for j, name in enumerate(result.state_names):
         cols[name] = result.x[:, j]
     # standard deviations need no more than float32's 7 digits (shorter files, faster writing)
@@ -62,10 +76,10 @@ def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes],
     no second copy of the trajectory in memory.
     """
     t = result.t_ns
-    use_ns = t.size and max(abs(int(t[0])), abs(int(t[-1]))) > _MAX_T_SECONDS * 1e9
+    use_ns = epoch_stamps(t)
 
     def write(fh: IO[bytes]) -> None:
-        if use_ns:  # epoch stamps: exact integers via pyarrow
+        if use_ns:  # epoch stamps: t [s] and the exact integers t_ns, via pyarrow
             table = trajectory_table(result)
             fh.write((",".join(table.column_names) + "\n").encode())
             pacsv.write_csv(table, fh, write_options=pacsv.WriteOptions(

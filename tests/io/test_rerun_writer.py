@@ -492,3 +492,100 @@ def test_planar_body_turns_and_course_series(tmp_path: Path) -> None:
     assert rec.names("/estimate/attitude") == ["yaw [deg]"]  # no heading state: the course
     np.testing.assert_allclose(rec.values("/estimate/attitude")[:, 0], np.degrees(ang),
                                atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Issue 14: seconds timeline, references, display rate
+
+
+def _shifted(r: RunResult, t0: int) -> RunResult:
+    """The result on a non-epoch clock: every stamp moved so the run starts near ``t0``."""
+    import dataclasses
+
+    d = int(r.t_ns[0]) - t0
+
+    def log(lg: SensorLog | None) -> SensorLog | None:
+        if lg is None:
+            return None
+        return SensorLog({k: Stream(s.t_ns - d, s.values, s.components, s.unit)
+                          for k, s in lg.items()})
+
+    sensors = {k: dataclasses.replace(s, t_ns=s.t_ns - d) for k, s in r.sensors.items()}
+    truth = {k: (t - d, v) for k, (t, v) in r.truth.items()}
+    stat = r.standstill_stat
+    return dataclasses.replace(
+        r, t_ns=r.t_ns - d, raw=log(r.raw), calibrated=log(r.calibrated), sensors=sensors,
+        truth=truth, rests=[(a - d, b - d) for a, b in r.rests],
+        standstill_stat=None if stat is None else (stat[0] - d, *stat[1:]),
+        gnss_enu=None if r.gnss_enu is None else (r.gnss_enu[0] - d, r.gnss_enu[1]))
+
+
+def test_a_log_without_epoch_stamps_gets_seconds_from_the_start(tmp_path: Path) -> None:
+    r = _shifted(make_result(50), 2_000_000_000)  # a device clock at 2 s
+    assert rw.write_recording(r, tmp_path / "s.rrd")
+    rec = Rec(tmp_path / "s.rrd")
+    t = rec.sorted_times("/estimate/state/quaternion")
+    assert t.dtype == np.dtype("timedelta64[ns]")  # a duration timeline, not 1970 dates
+    t0 = rw.time_origin(r)
+    assert t0 is not None and t0 == min(int(r.t_ns[0]), int(r.raw["acc"].t_ns[0]))
+    np.testing.assert_array_equal(t.astype(np.int64), r.t_ns - t0)
+    assert rec.sorted_times("/signals/raw/gyr").astype(np.int64)[0] == r.raw["gyr"].t_ns[0] - t0
+    # the epoch fixture keeps its timestamp timeline (test_timeline_is_datetime64_ns)
+    assert rw.time_origin(make_result(50)) is None
+
+
+def test_the_devices_own_orientation_is_labelled_a_reference(tmp_path: Path) -> None:
+    r = make_result(50)
+    q = r.truth.pop("quaternion")
+    r.truth["ori"] = q
+    r.report["reference_orientation"] = {"stream": "ori", "rms_total_deg": 1.0}
+    assert rw.write_recording(r, tmp_path / "ref.rrd")
+    rec = Rec(tmp_path / "ref.rrd")
+    assert not any(e.startswith("/truth/ori") for e in rec.entities)
+    assert {"/reference/device_orientation", "/reference/device_orientation_rpy"} <= rec.entities
+    assert all("loose reference" in n for n in rec.names("/reference/device_orientation_rpy"))
+    np.testing.assert_allclose(rec.values("/reference/device_orientation"), q[1])
+    # a truth named "ori" that report.json does not call a reference stays truth
+    r.report.pop("reference_orientation")
+    assert rw.write_recording(r, tmp_path / "truth.rrd")
+    assert "/truth/ori" in Rec(tmp_path / "truth.rrd").entities
+
+
+def _fast_result(seconds: float = 10.0, rate: float = 400.0) -> RunResult:
+    n = int(seconds * rate)
+    rng = np.random.default_rng(2)
+    t = T0 + (np.arange(n) * (1e9 / rate)).astype(np.int64)
+    q = _quats(n, rng)
+    nis = rng.chisquare(3, n)
+    nis[1234] = 500.0  # one spike, not rejected
+    rejected = np.zeros(n, bool)
+    rejected[::97] = True
+    raw = SensorLog({"gyr": Stream(t, rng.normal(size=(n, 3)), XYZ, "rad/s")})
+    return RunResult(t_ns=t, state_names=("qw", "qx", "qy", "qz"), x=q, std=np.ones((n, 4)),
+                     quaternion=q, raw=raw,
+                     sensors={"acc": SensorStats("acc", t, nis, rejected, float("nan"), 3)})
+
+
+@pytest.mark.parametrize("signals", ["display", "full", "off"])
+def test_display_rate_thins_series_and_signals_follow_the_option(tmp_path: Path,
+                                                                 signals: str) -> None:
+    r = _fast_result()
+    path = tmp_path / f"{signals}.rrd"
+    assert rw.write_recording(r, path, max_rate_hz=100.0, signals=signals)
+    rec = Rec(path)
+    n = r.n
+    for ep in ("/estimate/state/quaternion", "/estimate/attitude", "/world/body",
+               "/innovations/acc/nis"):
+        assert len(rec.times(ep)) == 1000, ep  # 10 s at 100 Hz (from 4000 samples)
+    nis = rec.values("/innovations/acc/nis")[:, 0]
+    assert nis.max() == 500.0  # the bin's largest NIS: the spike is kept
+    assert len(rec.times("/innovations/acc/rejected")) == int(r.sensors["acc"].rejected.sum())
+    if signals == "off":
+        assert not any(e.startswith("/signals") for e in rec.entities)
+    else:
+        assert len(rec.times("/signals/raw/gyr")) == (n if signals == "full" else 1000)
+    full = tmp_path / "every.rrd"
+    assert rw.write_recording(r, full, max_rate_hz=None)
+    assert len(Rec(full).times("/estimate/state/quaternion")) == n
+    if signals == "display":  # everything at a quarter of the rate: a much smaller file
+        assert full.stat().st_size > 2.4 * path.stat().st_size

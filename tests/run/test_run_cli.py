@@ -27,7 +27,8 @@ def ahrs_out(tmp_path_factory, ):
 
 def test_outputs_written(ahrs_out):
     assert {p.name for p in ahrs_out.iterdir()} == {"trajectory.csv", "trajectory.tum",
-                                                     "report.json", "manifest.json"}
+                                                     "report.json", "manifest.json",
+                                                     "trajectory.mcap", "report.html"}
     report = json.loads((ahrs_out / "report.json").read_text())
     assert report["model"] == "attitude" and report["filter"]["smoother"] == "rts"
     assert report["sensors"]["acc"]["updates"] == 6000

@@ -22,6 +22,7 @@ from tests.conftest import REPO
 from tests.helpers import run_cli
 
 CONFIG = str(REPO / "configs/imu.yaml")
+CONFIG_AHRS = str(REPO / "configs/ahrs.yaml")
 
 
 def _result(n: int = 40, offset: float = 0.0) -> RunResult:
@@ -71,7 +72,7 @@ def test_manifest_names_the_run_of_every_file(tmp_path, log, fake_run):
     report = json.loads((out / "report.json").read_text())
     assert man is not None and man["run"] == report["run"]
     assert set(man["files"]) == {"trajectory.csv", "trajectory.tum", "report.json",
-                                 "recording.rrd", "trajectory.mcap"}
+                                 "recording.rrd", "trajectory.mcap", "report.html"}
     assert {f["run"] for f in man["files"].values()} == {report["run"]}
     for name, f in man["files"].items():
         assert (out / name).stat().st_size == f["bytes"]
@@ -83,6 +84,7 @@ def test_manifest_names_the_run_of_every_file(tmp_path, log, fake_run):
     ((), ("--no-rerun", "--set", "output.tum=false"), {"recording.rrd", "trajectory.tum"}),
     (("--no-rerun",), (), set()),
     ((), ("--set", "output.csv=false"), {"trajectory.csv"}),
+    ((), ("--set", "output.plots=false"), {"report.html"}),
 ])
 def test_a_run_removes_the_earlier_runs_files_it_did_not_write(tmp_path, log, fake_run,
                                                                first, second, gone):
@@ -275,3 +277,91 @@ def test_removing_a_stale_file_that_fails_restores_everything(tmp_path, monkeypa
         monkeypatch.undo()
         assert _snapshot(out) == before
     _no_temps(out)
+
+
+# --------------------------------------------------------------------------- issue 14
+
+
+def _epoch_result(n: int = 30, t0: int = 1_700_000_000_123_456_789) -> RunResult:
+    r = _result(n)
+    r.t_ns = t0 + np.arange(n, dtype=np.int64) * 10_000_001  # not a whole ms: exactness shows
+    return r
+
+
+@pytest.mark.parametrize("epoch", [False, True])
+def test_trajectory_csv_always_has_t_in_seconds_and_t_ns_for_epoch_stamps(tmp_path, epoch):
+    from fusecli.cli.evaluate_cmd import load_trajectory
+    from fusecli.io import read_log
+    from fusecli.io.trajectory import write_trajectory_csv
+
+    r = _epoch_result() if epoch else _result(30)
+    path = tmp_path / "trajectory.csv"
+    write_trajectory_csv(r, path)
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    assert header[:2] == (["t", "t_ns"] if epoch else ["t", "qw"])
+    assert not any(ln.startswith("#") for ln in lines)  # plain CSV, no comment lines
+    data = np.genfromtxt(path, delimiter=",", names=True, dtype=None)
+    np.testing.assert_allclose(data["t"], r.t_ns * 1e-9, rtol=1e-15, atol=1e-9)
+    if epoch:
+        ns = [int(ln.split(",")[1]) for ln in lines[1:]]
+        assert ns == r.t_ns.tolist()
+    for t in (load_trajectory(str(path))[0], read_log([str(path)])["qw"].t_ns):
+        np.testing.assert_array_equal(t, r.t_ns)  # the readers take the exact column
+
+
+def test_report_json_describes_the_run_and_each_column(tmp_path, repo):
+    """A real run: fuse's version, the resolved config, the --set overrides, the gate as
+    probability and χ² threshold, the local frame, and a unit/frame entry per CSV column."""
+    import fusecli
+    from fusecli.config import load_config
+
+    log = tmp_path / "phone.csv"
+    log.write_text("".join((repo / "sample_logs/phone.csv").read_text().splitlines(True)[:301]))
+    sets = ["filter.smoother=none", "sensors.acc.gate=0.99", "output.rerun=false",
+            "output.mcap=false"]
+    r = run_cli(["run", CONFIG_AHRS, str(log), "-o", str(tmp_path / "out"), "-q",
+                 *(a for s in sets for a in ("--set", s))])
+    assert r.code == 0, r.err
+    rep = json.loads((tmp_path / "out/report.json").read_text())
+    assert rep["fuse"]["version"] == fusecli.__version__
+    assert rep["overrides"] == {"filter.smoother": "none", "sensors.acc.gate": 0.99,
+                                "output.rerun": False, "output.mcap": False}
+    resolved = json.loads(json.dumps(load_config(CONFIG_AHRS, sets).tree))
+    assert rep["config_resolved"] == resolved
+    assert rep["config_resolved"]["filter"]["smoother"] == "none"
+    acc = rep["sensors"]["acc"]
+    assert acc["gate_probability"] == pytest.approx(0.99, abs=1e-12)
+    assert acc["gate_chi2"] == pytest.approx(11.3448667301, rel=1e-9)  # χ²₃ quantile 0.99
+    assert acc["gate_false_alarm"] == pytest.approx(0.01, abs=1e-12)
+    assert rep["local_frame"]["axes"] == "ENU" and rep["local_frame"]["origin"] is None
+    header = (tmp_path / "out/trajectory.csv").read_text().splitlines()[0].split(",")
+    assert list(rep["columns"]) == header
+    assert rep["columns"]["t"]["unit"] == "s" and rep["columns"]["bgx"]["unit"] == "rad/s"
+    assert rep["columns"]["qw"]["frame"].startswith("body-to-world")
+    assert rep["columns"]["std_heading"]["unit"] == "rad"
+    assert all(c["unit"] for c in rep["columns"].values())  # every column has a unit
+    assert (tmp_path / "out/report.html").is_file()
+
+
+def test_local_frame_names_the_geodetic_origin_when_there_is_one():
+    from fusecli.io.describe import local_frame
+
+    ref = {"lat_deg": 58.4, "lon_deg": 15.6, "alt_m": 77.3}
+    assert local_frame({"enu_reference": ref}, "NED")["origin"] == ref
+    assert local_frame({"enu_reference": ref}, "NED")["axes"] == "NED"
+    assert local_frame({}, "ENU")["origin"] is None
+
+
+@pytest.mark.real_plots
+def test_report_html_is_staged_with_the_other_files(tmp_path, log, fake_run):
+    out = tmp_path / "out"
+    assert _fuse_run(log, out).code == 0
+    man = read_manifest(out)
+    assert man is not None and man["files"]["report.html"]["run"] == man["run"]
+    text = (out / "report.html").read_text()
+    assert text.startswith("<!DOCTYPE html>") and "data:image/png;base64," in text
+    report = json.loads((out / "report.json").read_text())
+    assert report["outputs"]["plots"] == str(out / "report.html")
+    assert report["timings"]["plots_s"] > 0
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left

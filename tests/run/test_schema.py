@@ -149,6 +149,11 @@ REFUSED = [
     (GEN, ["sensors.gnss.colour=red"], r"unknown key 'colour'", "sensors.gnss.colour"),
     (VEH, ["sensors.gyr.model=yaw_rate_gyro"], r"say which.*components: \[z\]", "sensors.gyr"),
     (GEN, ["output.rerun_rate=10"], r"rerun is false", "output.rerun_rate"),
+    (GEN, ["output.rerun_signals=full"], r"rerun is false", "output.rerun_signals"),
+    (GEN, ["output.rerun=true", "output.rerun_signals=all"], r"display, full, off|one of",
+     "output.rerun_signals"),
+    (GEN, ["output.rerun=true", "output.rerun_rate=fast"], r"rate|number",
+     "output.rerun_rate"),
     (GEN, ["output.covariance=full"], r"not written by any output", "output.covariance"),
     (GEN, ["output.mcap=false", "output.mcap_inputs=true"], r"output.mcap is false",
      "output.mcap_inputs"),
@@ -302,12 +307,15 @@ WALK: dict[str, tuple[list[str], str]] = {
     "output.mcap_inputs": (["output.mcap_inputs=true"], GEN),
     "output.mcap_frame_id": (["output.mcap_frame_id=odom"], GEN),
     "output.mcap_child_frame_id": (["output.mcap_child_frame_id=imu_link"], GEN),
+    "output.plots": (["output.plots=false"], GEN),
+    "output.rerun_signals": (["output.rerun=true", "output.rerun_signals=off"], GEN),
 }
 #: filter.ukf/pf options need their filter type: relative to that base, not to GEN
 _BASE_OVERRIDES = {"filter.ukf.": ["filter.type=ukf"], "filter.pf.": ["filter.type=pf"],
                    "filter.ukf": ["filter.type=ukf"], "filter.pf": ["filter.type=pf"],
                    "filter.memory_budget": ["filter.smoother=rts"],
-                   "output.rerun_rate": ["output.rerun=true"]}
+                   "output.rerun_rate": ["output.rerun=true"],
+                   "output.rerun_signals": ["output.rerun=true"]}
 _RUN_SECTIONS = ("calibration", "model", "sensors.<name>", "filter", "output")
 
 
