@@ -35,7 +35,7 @@ from fusecli.io.outputs import output_errors, same_file
 MANIFEST = "manifest.json"
 #: output names of ``fuse run`` (a folder without a manifest: these are the earlier run's)
 KNOWN_OUTPUTS = ("trajectory.csv", "trajectory.tum", "report.json", "recording.rrd",
-                 "trajectory.mcap")
+                 "trajectory.mcap", "report.html")
 
 
 def new_run_id() -> str:

@@ -365,3 +365,13 @@ def test_report_html_is_staged_with_the_other_files(tmp_path, log, fake_run):
     assert report["outputs"]["plots"] == str(out / "report.html")
     assert report["timings"]["plots_s"] > 0
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_an_input_named_report_html_in_the_output_folder_is_refused(tmp_path, fake_run):
+    out = tmp_path / "out"
+    out.mkdir()
+    log = out / "report.html"  # a log that happens to be named like an output
+    log.write_text("t,acc_x,acc_y,acc_z\n0,0,0,9.8\n")
+    r = _fuse_run(log, out)
+    assert r.code == 2 and "one of the inputs" in r.err
+    assert log.read_text().startswith("t,acc_x")
