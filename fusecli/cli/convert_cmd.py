@@ -37,7 +37,8 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
     """Convert a log to canonical CSV (SI units, one wide file) or to ROS 2 MCAP.
 
     A trajectory.csv written by `fuse run` converts to nav_msgs/Odometry and /tf (every row;
-    NavSatFix too when the report.json beside it gives the ENU origin), as trajectory.mcap.
+    NavSatFix too when the report.json beside it gives the ENU origin), as trajectory.mcap;
+    so does a TUM file (t tx ty tz qx qy qz qw) to .mcap.
 
     The output is written to a temporary file and renamed when complete. Reader warnings
     (dropped NaNs, duplicate stamps, …) go to stderr.
@@ -49,6 +50,7 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
           -o xio.mcap
       fuse convert log.mcap -o - | head
       fuse calibrate log.csv -o - | fuse convert log.csv --calibration - -o calibrated.csv
+      fuse convert out/trajectory.csv -o estimate.mcap
     """
     check_output_arg(output)
     suffix = Path(output).suffix.lower()
@@ -64,6 +66,9 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
         from fusecli.calibration.result import load_calibration
 
         calib = load_calibration(calibration)
+    if suffix == ".mcap" and logs and all(Path(p).suffix.lower() == ".tum" for p in logs):
+        _tum_mcap(logs, output)  # a TUM trajectory (t tx ty tz qx qy qz qw): Odometry, /tf
+        return
     log = read_log(list(logs), mapping, fmt)
     for w in log.warnings:
         click.echo(f"fuse: warning: {w}", err=True)
@@ -117,3 +122,22 @@ def _trajectory_mcap(traj: object, logs: tuple[str, ...], output: str) -> None:
             ref = None
     with atomic_path(output) as tmp:
         write_trajectory_mcap(traj, tmp, rate_hz=None, enu_reference=ref)  # type: ignore[arg-type]
+
+
+def _tum_mcap(logs: tuple[str, ...], output: str) -> None:
+    """Write a TUM trajectory's poses as Odometry and /tf (no covariance: -1)."""
+    import numpy as np
+
+    from fusecli.io.trajectory import read_tum
+    from fusecli.results import RunResult
+
+    if len(logs) != 1:
+        raise ConfigError("one TUM trajectory converts at a time", where="fuse convert",
+                          hint="convert each .tum file on its own")
+    t, pos, q = read_tum(logs[0])
+    n = len(t)
+    names = ("x", "y", "z", "qw", "qx", "qy", "qz")
+    traj = RunResult(t_ns=t, state_names=names, x=np.column_stack([pos, q]),
+                     std=np.full((n, 7), np.nan), quaternion=q, position=pos)
+    _trajectory_mcap(traj, logs, output)
+    click.echo(f"fuse: wrote {output} (Odometry and /tf, {n} poses)", err=True)

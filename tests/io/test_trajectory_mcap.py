@@ -205,6 +205,12 @@ def test_fuse_run_writes_it_staged_and_reports_it(tmp_path, fake_run):
     pa = [(m.pose.pose.position.x, m.pose.pose.orientation.z) for _, m in a["/fuse/odom"]]
     pb = [(m.pose.pose.position.x, m.pose.pose.orientation.z) for _, m in b["/fuse/odom"]]
     np.testing.assert_allclose(pb, pa, rtol=1e-11)
+    tum = tmp_path / "tum.mcap"  # and the TUM file: the same poses (12 significant digits)
+    r = run_cli(["convert", str(out / "trajectory.tum"), "-o", str(tum)])
+    assert r.code == 0, r.err
+    pt = [(m.pose.pose.position.x, m.pose.pose.orientation.z)
+          for _, m in _mcap_messages(tum)["/fuse/odom"]]
+    np.testing.assert_allclose(pt, pa, rtol=1e-10, atol=1e-12)
     # output.mcap: false -> the earlier run's trajectory.mcap is removed, not left stale
     r, out = _run(tmp_path, "--set", "output.mcap=false")
     assert r.code == 0, r.err
