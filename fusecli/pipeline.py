@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from fusecli import progress
 from fusecli.config import Config
 from fusecli.engines import get_engine
 from fusecli.errors import ConfigError
@@ -258,7 +259,8 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
     written: dict[str, str] = {}
     t0 = time.perf_counter()
     with Staging(out, inputs=input_files(inputs), command=command) as stage, \
-            ThreadPoolExecutor(max_workers=1) as pool:
+            ThreadPoolExecutor(max_workers=1) as pool, \
+            progress.task("writing", unit="file") as bar:
         # text files are formatted by a compiled kernel that releases the GIL: write them in
         # a thread while the recording is logged (two cores: ~the time of the slower one)
         def text_files() -> None:
@@ -293,12 +295,15 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
             else:
                 stage.discard("recording.rrd")
                 result.warnings.append("RERUN=off is set: no recording.rrd written")
+            bar.update()
         if cfg.output.mcap and result.n:
             t_mcap = time.perf_counter()
             written["mcap"] = str(out / "trajectory.mcap")
             result.report["mcap"] = _write_mcap(enu_result, cfg, stage.path("trajectory.mcap"))
             result.report["timings"]["mcap_s"] = time.perf_counter() - t_mcap
+            bar.update()
         text.result()
+        bar.update(cfg.output.csv + has_pose)
         if cfg.output.csv:
             written["trajectory"] = str(out / "trajectory.csv")
         if has_pose:
@@ -314,6 +319,7 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
                 result, model=cfg.model_name, params=cfg.model_params, world=cfg.output.frame)
         stage.path("report.json").write_text(json.dumps(_jsonable(result.report), indent=2))
         written["report"] = str(out / "report.json")
+        bar.update()
     written["manifest"] = str(out / MANIFEST)
     if stage.removed:
         say(f"removed the earlier run's {', '.join(stage.removed)} (not written by this run)")

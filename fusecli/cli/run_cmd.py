@@ -27,7 +27,7 @@ from fusecli.io.outputs import check_output_arg, refuse_inputs
 @click.option("--print-config", is_flag=True, help="Print the fully resolved config and exit.")
 @click.option("--no-rerun", is_flag=True, help="Do not write recording.rrd.")
 @click.option("--quiet", "-q", is_flag=True,
-              help="No progress messages on stderr (warnings are still printed).")
+              help="No progress messages or bars on stderr (warnings are still printed).")
 def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str | None,
             calibration: str | None, overrides: tuple[str, ...], print_config: bool,
             no_rerun: bool, quiet: bool) -> None:
@@ -71,13 +71,16 @@ def command(config: str, logs: tuple[str, ...], output: str | None, mapping: str
         check_output_folder(output)
         refuse_inputs(planned_targets(output), inputs)
 
+    from fusecli import progress
+
     def say(msg: str) -> None:
         if not quiet:
-            click.echo(f"fuse: {msg}", err=True)
+            progress.echo(f"fuse: {msg}")
 
     from fusecli.jitnotice import compile_notice
 
-    with compile_notice(say):
+    # bars (reading, filtering, smoothing, writing) on a terminal unless -q
+    with compile_notice(say), progress.shown(not quiet):
         _run_and_write(cfg, logs, output, calibration, mapping, no_rerun, say, inputs)
 
 

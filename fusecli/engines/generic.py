@@ -343,7 +343,9 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         work.streams, [b.stream for b in bindings if b.role == "input"],
         sorted({b.stream for b in bindings if b.role == "measurement"} | set(init_streams)))
     x0, P0 = _initial(cfg, motion, work, {k: work[k] for k in init_streams})
-    res = run_filter(work, motion, bindings, spec, x0, P0)
+    # only the smoothed covariance rows are used: the smoother writes them over the filtered
+    # ones (one N × n_e array less on a long log, issue 13)
+    res = run_filter(work, motion, bindings, spec, x0, P0, filtered_cov=False)
     x = res.x_smooth if res.x_smooth is not None else res.x
     P = res.P_smooth if res.P_smooth is not None else res.P
     err_std = np.maximum(P[:, :, 0] if P.shape[2] == 1 else np.einsum("nii->ni", P), 0.0)

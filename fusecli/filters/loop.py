@@ -10,6 +10,9 @@ output-only event just records. ``record`` writes x, P (full or diagonal) and NE
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
@@ -79,3 +82,38 @@ def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array
         boxminus(truth[o], x, qs, err)
         if chol(P, L):
             out_nees[o] = chol_quad(L, err, tmp[:ne])
+
+
+#: a compiled call of the chunked loops aims at this wall time [s]: short enough for a bar to
+#: move, long enough that a call's set-up (work arrays, argument unboxing) is lost in it
+CHUNK_SECONDS = 0.25
+#: first chunk [events], and the bounds of the adapted ones
+CHUNK_FIRST, CHUNK_MIN, CHUNK_MAX = 4096, 1024, 1 << 22
+
+
+def run_chunked(call: Callable[[int, int], tuple[int, int]], a: int, b: int,
+                report: Callable[[int], None] | None = None,
+                chunk: int | None = None) -> tuple[int, int]:
+    """Run a compiled event loop over events a … b−1 as consecutive calls ``call(c0, c1)``.
+
+    The loops carry all their state in their arguments (x, P, u, t_last, rejection runs,
+    particles, RNG), so any split gives the result of one call bit for bit. The chunk length
+    adapts to ``CHUNK_SECONDS`` per call (or is ``chunk`` events); ``report(n)`` is told the
+    events done after each call. Returns the first (error event, code) that is not (−1, 0).
+    """
+    size = CHUNK_FIRST if chunk is None else max(1, int(chunk))
+    c0 = a
+    while c0 < b:
+        c1 = min(b, c0 + size)
+        t0 = time.perf_counter()
+        err = call(c0, c1)
+        if err[0] >= 0:
+            return err
+        if report is not None:
+            report(c1 - c0)
+        if chunk is None:
+            spent = time.perf_counter() - t0
+            grow = 4.0 if spent <= 0.0 else min(4.0, CHUNK_SECONDS / spent)
+            size = int(min(CHUNK_MAX, max(CHUNK_MIN, size * grow)))
+        c0 = c1
+    return -1, 0

@@ -20,6 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from fusecli import progress
 from fusecli.errors import ConfigError, ModelError, NumericalError
 from fusecli.filters import codegen, loop, smoother
 from fusecli.filters.process import METHODS
@@ -143,12 +144,18 @@ def run_filter(
     *,
     state: FilterState | None = None,
     t0_ns: int | None = None,
+    filtered_cov: bool = True,
+    chunk: int | None = None,
 ) -> FilterResult:
     """Run the filter of ``spec`` over the bound streams of ``log``; nothing is mutated.
 
     x0 (n,) and P0 (n_e × n_e, error-state covariance) hold at ``t0_ns`` (default: the first
     event). With ``state`` the run resumes from a previous ``final_state`` and uses only the
-    events after its stamp.
+    events after its stamp. ``filtered_cov=False`` with the smoother keeps only the smoothed
+    covariance rows (``P`` is then ``P_smooth``, one N × n_e² array less on a long log).
+    The compiled loop runs in chunks (``loop.run_chunked``; ``chunk`` events each, default
+    adapted to a quarter second) reporting to ``fusecli.progress``: the result is the same
+    for any chunking, bit for bit.
     """
     kind = spec.type
     if not suitable(motion, kind):
@@ -333,9 +340,13 @@ def run_filter(
     if kind == "pf":
         X, logw, rng = _pf_state(state, x, P, spec)
         ess = np.full(n_ev, np.nan)
-        err_e, code = mod.run(ev_t, ev_s, ev_y, ev_out, 0, n_ev, X, logw, u, t_last, mp, qw,
-                              ints, flts, sidx, sp, R, mlen, role, in_map, thr, gto, rej,
-                              out_x, out_P, ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
+        def pf(a: int, b: int) -> tuple[int, int]:
+            return mod.run(ev_t, ev_s, ev_y, ev_out, a, b, X, logw, u, t_last, mp, qw, ints,
+                           flts, sidx, sp, R, mlen, role, in_map, thr, gto, rej, out_x, out_P,
+                           ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
+
+        with progress.task("filtering (pf)", total=n_ev, unit="sample") as bar:
+            err_e, code = loop.run_chunked(pf, 0, n_ev, bar.update, chunk)
         wn = np.exp(logw)
         wn /= wn.sum()  # the loop keeps log-weights up to a constant (maximum 0)
         xm = X.T @ wn
@@ -344,10 +355,12 @@ def run_filter(
                             logw.copy(), rng.copy(), rej.copy())
     else:
         def kf(a: int, b: int, xx: Array, PP: Array, uu: Array, tl: Array, rj: Array,
-               tape: tuple[Array, ...]) -> tuple[int, int]:
+               tape: tuple[Array, ...], t0: int) -> tuple[int, int]:
+            # the tape's row 0 is event t0 (a segment's first): a chunk starts at row a − t0
             return mod.run(ev_t, ev_s, ev_y, ev_out, a, b, xx, PP, uu, tl, mp, qw, ints, flts,
                            sidx, sp, R, mlen, role, in_map, thr, gto, rj, out_x, out_P,
-                           ev_nis, ev_flag, truth_rows, out_nees, *tape)
+                           ev_nis, ev_flag, truth_rows, out_nees,
+                           *(arr[a - t0:] for arr in tape))
 
         tape = smoother.Tape(0, n, ne)
         bounds = [0, n_ev]
@@ -359,12 +372,16 @@ def run_filter(
             tape = smoother.Tape(seg, n, ne)
         checkpoints = []
         err_e, code = -1, 0
-        for a, b in itertools.pairwise(bounds):
-            if smooth:
-                checkpoints.append((x.copy(), P.copy(), u.copy(), t_last.copy(), rej.copy()))
-            err_e, code = kf(a, b, x, P, u, t_last, rej, tape.arrays())
-            if err_e >= 0:
-                break
+        with progress.task("filtering", total=n_ev, unit="sample") as bar:
+            for a, b in itertools.pairwise(bounds):
+                if smooth:
+                    checkpoints.append((x.copy(), P.copy(), u.copy(), t_last.copy(),
+                                        rej.copy()))
+                err_e, code = loop.run_chunked(
+                    lambda c0, c1, a=a: kf(c0, c1, x, P, u, t_last, rej, tape.arrays(), a),
+                    a, b, bar.update, chunk)
+                if err_e >= 0:
+                    break
         final = FilterState(int(t_last[0]), x.copy(), P.copy(), u.copy(), rejecting=rej.copy())
     names = tuple(b.stream for b in bindings) + (("quaternion_norm",) if virtual else ())
     if err_e >= 0:
@@ -379,14 +396,19 @@ def run_filter(
     if smooth:
         # the backward pass, last segment first; earlier segments filtered again from their
         # checkpoint (on copies: the outputs they rewrite are the same, bit for bit)
+        # (without filtered_cov the smoothed rows overwrite the filtered ones: a segment's
+        # re-run rewrites only its own rows, before they are smoothed)
         x_s = np.zeros((n_out, n))
-        P_s = np.zeros((n_out, ne, ne if full else 1))
-        for j in range(len(checkpoints) - 1, -1, -1):
-            a, b = bounds[j], bounds[j + 1]
-            if j < len(checkpoints) - 1:
-                xx, PP, uu, tl, rj = (c.copy() for c in checkpoints[j])
-                kf(a, b, xx, PP, uu, tl, rj, tape.arrays())
-            tape.smooth(a, b - a, qs, ev_out, x_s, P_s)
+        P_s = np.zeros((n_out, ne, ne if full else 1)) if filtered_cov else out_P
+        with progress.task("smoothing", total=n_ev, unit="sample") as bar:
+            for j in range(len(checkpoints) - 1, -1, -1):
+                a, b = bounds[j], bounds[j + 1]
+                if j < len(checkpoints) - 1:
+                    xx, PP, uu, tl, rj = (c.copy() for c in checkpoints[j])
+                    loop.run_chunked(
+                        lambda c0, c1, a=a, xx=xx, PP=PP, uu=uu, tl=tl, rj=rj: kf(
+                            c0, c1, xx, PP, uu, tl, rj, tape.arrays(), a), a, b, None, chunk)
+                tape.smooth(a, b - a, qs, ev_out, x_s, P_s, report=bar.update, chunk=chunk)
     counts: dict[str, dict[str, int]] = {}
     for k, b in enumerate(bindings):
         fl = ev_flag[ev_s == k]

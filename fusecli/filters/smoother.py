@@ -23,6 +23,9 @@ the result does not depend on the segmentation, bit for bit.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
 
@@ -253,19 +256,38 @@ class Tape:
         return self.xf, self.Pf, self.xp, self.Pp, self.Phi
 
     def smooth(self, start: int, m: int, qs: int, ev_out: Array, out_x: Array,
-               out_P: Array) -> None:
+               out_P: Array, report: Callable[[int], None] | None = None,
+               chunk: int | None = None) -> None:
         """Smooth events start … start+m−1 (on the tape), the later segments already done.
 
         Writes the rows ``ev_out[k] ≥ 0`` of out_x (N_out × n) and out_P (N_out × n_e ×
-        n_e, or × 1 for the diagonal); raises NumericalError if a P⁻ is not PD.
+        n_e, or × 1 for the diagonal); raises NumericalError if a P⁻ is not PD. The rows are
+        smoothed in pieces, last first (``chunk`` events, default adapted to
+        ``loop.CHUNK_SECONDS``), each handing over to the one before as segments do, so the
+        result is that of one call bit for bit; ``report(k)`` hears of each piece's k events.
         """
-        bad = _rts_segment(self.xf, self.Pf, self.xp, self.Pp, self.Phi, m, qs,
-                           self.has_next, self.nx, self.nP, self.nxp, self.nPp, self.nPhi,
-                           ev_out[start:start + m], out_x, out_P)
-        if bad >= 0:
-            raise NumericalError(f"RTS smoother: predicted covariance of event "
-                                 f"{start + bad + 1} is not positive definite")
-        self.has_next = True
+        from fusecli.filters import loop
+
+        size = loop.CHUNK_FIRST if chunk is None else max(1, int(chunk))
+        k1 = m
+        while k1 > 0:
+            k0 = max(0, k1 - size)
+            t0 = time.perf_counter()
+            bad = _rts_segment(self.xf[k0:k1], self.Pf[k0:k1], self.xp[k0:k1],
+                               self.Pp[k0:k1], self.Phi[k0:k1], k1 - k0, qs, self.has_next,
+                               self.nx, self.nP, self.nxp, self.nPp, self.nPhi,
+                               ev_out[start + k0:start + k1], out_x, out_P)
+            if bad >= 0:
+                raise NumericalError(f"RTS smoother: predicted covariance of event "
+                                     f"{start + k0 + bad + 1} is not positive definite")
+            self.has_next = True
+            if report is not None:
+                report(k1 - k0)
+            if chunk is None:
+                spent = time.perf_counter() - t0
+                grow = 4.0 if spent <= 0.0 else min(4.0, loop.CHUNK_SECONDS / spent)
+                size = int(min(loop.CHUNK_MAX, max(loop.CHUNK_MIN, size * grow)))
+            k1 = k0
 
 
 def bytes_per_event(n: int, ne: int) -> int:

@@ -60,8 +60,53 @@ def read_log(
     """Read one or more log files (or ``-``) into one SensorLog, choosing the reader.
 
     Each input is opened once (``fusecli.io.sniff``): pipes, process substitutions and stdin
-    are buffered, so format detection never consumes their bytes.
+    are buffered, so format detection never consumes their bytes. Reports the bytes read to
+    ``fusecli.progress``; the parser's freed buffers go back to the system afterwards.
     """
+    from fusecli import progress
+
+    names = [paths] if isinstance(paths, str | Path) else list(paths)
+    sizes = [_file_size(p) for p in names]
+    total = None if None in sizes else sum(s for s in sizes if s is not None)
+    what = Path(str(names[0])).name if len(names) == 1 else f"{len(names)} logs"
+    with progress.task(f"reading {what}", total=total, unit="B") as bar:
+        try:
+            return _read_log(paths, mapping, fmt, stdin=stdin)
+        finally:
+            bar.set(total or 0)
+            _release_arrow_memory()
+
+
+def _file_size(path: str | Path) -> int | None:
+    """Size of a regular file (a folder: its files' total); None for stdin or a pipe."""
+    p = Path(path)
+    try:
+        if str(path) != "-" and p.is_file():
+            return p.stat().st_size
+        if str(path) != "-" and p.is_dir():
+            return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+    except OSError:
+        return None
+    return None
+
+
+def _release_arrow_memory() -> None:
+    """Hand pyarrow's freed parse buffers back to the system (its mimalloc pool keeps them:
+    ~370 MB after a 220 MB CSV, the largest share of a long run's peak memory, issue 13)."""
+    import sys
+
+    pa = sys.modules.get("pyarrow")
+    if pa is not None:
+        pa.default_memory_pool().release_unused()
+
+
+def _read_log(
+    paths: list[str | Path] | str | Path,
+    mapping: dict | str | Path | None = None,
+    fmt: str | None = None,
+    *,
+    stdin: io.BufferedIOBase | None = None,
+) -> SensorLog:
     if isinstance(paths, str | Path):
         paths = [paths]
     if not paths:

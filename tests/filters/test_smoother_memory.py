@@ -54,9 +54,9 @@ def _run(case: str, budget: int, monkeypatch: pytest.MonkeyPatch
     lengths: list[int] = []
     smooth, init = smoother.Tape.smooth, smoother.Tape.__init__
 
-    def record(self: smoother.Tape, start: int, m: int, *args: Any) -> None:
+    def record(self: smoother.Tape, start: int, m: int, *args: Any, **kw: Any) -> None:
         seen.append((start, [a[:m].copy() for a in self.arrays()]))
-        smooth(self, start, m, *args)
+        smooth(self, start, m, *args, **kw)
 
     def sized(self: smoother.Tape, length: int, n: int, ne: int) -> None:
         lengths.append(length)
@@ -110,3 +110,53 @@ def test_segment_length() -> None:
     # below the least memory any segmentation needs: the least-memory length
     k = smoother.segment_length(2_880_000, per, ck, 2**20)
     assert k == int(np.sqrt(2_880_000 * ck / per))
+
+
+def _pf_case() -> tuple[Any, ...]:
+    """A particle filter with a gated, timed-out sensor (resampling, forced updates, RNG)."""
+    from fusecli.filters.spec import PFParams, SensorBinding
+
+    motion, log, sensor, X, _t = _jumped_log()
+    b = [SensorBinding("gnss", sensor=sensor, gate=1e-4, gate_timeout=1.0)]
+    return motion, log, b, X[0], 0.5 * np.eye(4), FilterSpec(
+        type="pf", pf=PFParams(n_particles=200, seed=3))
+
+
+@pytest.mark.parametrize("case", [*sorted(CASES), "pf"])
+def test_any_chunking_gives_the_one_call_result(case: str) -> None:
+    """The compiled loops run in chunks (for the progress bar): chunks of 1 and 7 events
+    (filter and smoother; with tiny smoother segments too) = one call per segment, bit for
+    bit, in every output and the final state."""
+    import dataclasses
+
+    motion, log, b, x0, P0, spec = _pf_case() if case == "pf" else CASES[case]
+    one = run_filter(log, motion, b, spec, x0, P0, chunk=10**9)
+    tiny = dataclasses.replace(spec, memory_budget=TINY_EVENTS * smoother.bytes_per_event(
+        motion.n, P0.shape[0]))
+    for sp, chunk in ((spec, 1), (spec, 7), (tiny, 7), (spec, None)):
+        res = run_filter(log, motion, b, sp, x0, P0, chunk=chunk)
+        for name in ("x", "P", "x_smooth", "P_smooth", "nis", "flags", "nees", "ess"):
+            a, c = getattr(one, name), getattr(res, name)
+            assert (a is None and c is None) or np.array_equal(a, c, equal_nan=True), (
+                name, chunk)
+        for name in ("x", "P", "u", "particles", "logw", "rng", "rejecting"):
+            a, c = getattr(one.final_state, name), getattr(res.final_state, name)
+            assert (a is None and c is None) or np.array_equal(a, c), (name, chunk)
+
+
+@pytest.mark.parametrize("case", ["rigid_body_ekf", "ct_polar_ukf_full"])
+def test_smoothed_rows_written_over_the_filtered_ones(case: str) -> None:
+    """filtered_cov=False (what the engine runs): P is the smoothed covariance, the same bits
+    as P_smooth of a run that keeps both, with many re-filtered segments too."""
+    import dataclasses
+
+    motion, log, b, x0, P0, spec = CASES[case]
+    both = run_filter(log, motion, b, spec, x0, P0)
+    assert not np.array_equal(both.P, both.P_smooth)  # the comparison below can fail
+    for budget in (2**30, TINY_EVENTS * smoother.bytes_per_event(motion.n, P0.shape[0])):
+        res = run_filter(log, motion, b, dataclasses.replace(spec, memory_budget=budget), x0,
+                         P0, filtered_cov=False)
+        assert res.P is res.P_smooth
+        assert np.array_equal(res.P_smooth, both.P_smooth)
+        assert np.array_equal(res.x_smooth, both.x_smooth)
+        assert np.array_equal(res.x, both.x)  # the filtered states are kept

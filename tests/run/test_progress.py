@@ -1,0 +1,118 @@
+"""Progress bars on stderr: drawn on a terminal (a real pty), absent when stderr is a file or
+a pipe and with -q; the library API (``fusecli.progress``) is silent unless switched on."""
+
+from __future__ import annotations
+
+import io
+import os
+import sys
+import threading
+from pathlib import Path
+
+import pytest
+
+from fusecli import progress
+from tests.helpers import run_cli
+
+#: what the bars of ``fuse run`` write (stage names, tqdm's rate unit), never a message's text
+BAR_MARKS = ("\r", "filtering", "smoothing", "sample/s", "reading ", "writing")
+
+
+def _run_on_pty(args: list[str]) -> tuple[int, str]:
+    """``fuse ARGS`` in-process with stderr a real terminal (the slave of a pty); returns the
+    exit code and everything the terminal received."""
+    import fcntl
+    import pty
+    import struct
+    import termios
+
+    from fusecli.cli import main
+
+    master, slave = pty.openpty()
+    # a terminal of 24 × 100 (a new pty has 0 × 0, on which tqdm draws nothing)
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 100, 0, 0))
+    chunks: list[bytes] = []
+
+    def drain() -> None:
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # the slave side closed
+                return
+            if not data:
+                return
+            chunks.append(data)
+
+    reader = threading.Thread(target=drain, daemon=True)
+    reader.start()
+    old = sys.stderr
+    tty = io.TextIOWrapper(os.fdopen(slave, "wb", buffering=0), write_through=True)
+    assert tty.isatty()
+    sys.stderr = tty
+    code = 0
+    try:
+        main(args)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    finally:
+        sys.stderr = old
+        tty.close()
+        reader.join(5)
+        os.close(master)
+    return code, b"".join(chunks).decode(errors="replace")
+
+
+@pytest.fixture
+def rigid_body_args(repo: Path) -> list[str]:
+    """A generic-filter run with the smoother on the sample log (filter and smoother bars)."""
+    return ["run", str(repo / "configs/rigid_body.yaml"), str(repo / "sample_logs/phone.csv"),
+            "--no-rerun"]
+
+
+def test_bars_on_a_terminal(rigid_body_args: list[str], tmp_path: Path) -> None:
+    """On a pty: a bar for reading (bytes), filtering and smoothing (samples, rate), writing;
+    the messages are there too and the bars are cleared (leave=False) between them."""
+    code, text = _run_on_pty([*rigid_body_args, "-o", str(tmp_path / "out")])
+    assert code == 0, text
+    for mark in BAR_MARKS:
+        assert mark in text, (mark, text[-2000:])
+    assert "phone.csv" in text and "B/s" in text  # the reading bar counts bytes
+    assert "fuse: wrote report" in text
+    assert (tmp_path / "out" / "trajectory.csv").exists()
+
+
+def test_no_bars_with_quiet_on_a_terminal(rigid_body_args: list[str], tmp_path: Path) -> None:
+    """-q on a terminal: neither bars nor progress messages."""
+    code, text = _run_on_pty([*rigid_body_args, "-o", str(tmp_path / "out"), "-q"])
+    assert code == 0, text
+    for mark in (*BAR_MARKS, "fuse: "):
+        assert mark not in text, (mark, text)
+
+
+def test_no_bars_when_stderr_is_not_a_terminal(rigid_body_args: list[str],
+                                               tmp_path: Path) -> None:
+    """stderr a file: the progress messages only, one per line, no bar (no carriage return,
+    no rate); the outputs are the same files as with bars."""
+    r = run_cli([*rigid_body_args, "-o", str(tmp_path / "out")])
+    assert r.code == 0, r.err
+    assert "fuse: wrote report" in r.err
+    for mark in ("\r", "sample/s", "B/s", "%|"):
+        assert mark not in r.err, (mark, r.err)
+    assert all(line.startswith("fuse: ") for line in r.err.splitlines())
+
+
+def test_library_calls_are_silent(capsys: pytest.CaptureFixture[str]) -> None:
+    """Outside ``shown`` (an API user, a batch worker) a task is a no-op that still counts;
+    ``shown`` needs a terminal as well as being asked."""
+    assert not progress.active()
+    with progress.task("work", total=10, unit="sample") as bar:
+        bar.update(3)
+        bar.set(10)
+        assert bar.done == 10
+    with progress.shown(True) as on:  # pytest's captured stderr is not a terminal
+        assert on is False and not progress.active()
+        with progress.task("work", total=2) as bar:
+            bar.update(2)
+    progress.echo("a message")
+    captured = capsys.readouterr()
+    assert captured.err == "a message\n" and captured.out == ""
