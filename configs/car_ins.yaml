@@ -1,12 +1,13 @@
 # Car IMU + GNSS (../shared/data/car_imu_gps/, mapping configs/inputs/car_imu_gps.yaml):
 # planar inertial navigation (planar_ins: px py v h theta b_gy b_gz) driven by the IMU (inputs:
-# the forward acceleration acc x and the three gyro axes), the pitch θ and the gyro biases as
-# states, GNSS positions (local X/Y in metres) as measurements. θ carries gravity's share along
-# the forward axis (mounting pitch + road grade), followed through outages by the pitch gyro;
-# the yaw rate is the gyro's rate about the world's up axis. The process noise is the IMU's
-# own noise, measured on this log (std of first differences / √2 at 100 Hz, vibration
-# included): acc x 0.39 m/s², gyr y 0.028, gyr z 0.031 rad/s per sample → densities
-# 0.039 m/s²/√Hz, 0.0028 and 0.0031 rad/s/√Hz; the gyro biases drift slowly (1e-4 rad/s/√s).
+# acc x and y, the three gyro axes), the pitch θ and the gyro biases as states, GNSS positions
+# (local X/Y in metres) as measurements. θ carries gravity's share along the forward axis
+# (mounting pitch + road grade), followed through outages by the pitch gyro (less the share of
+# the turn rate a roll puts on it: the roll from acc y); the yaw rate is the gyro's rate about
+# the world's up axis. The process noise is the IMU's own noise, measured on this log (std of
+# first differences / √2 at 100 Hz, vibration included): acc x 0.39 m/s², gyr y 0.028, gyr z
+# 0.031 rad/s per sample → densities 0.039 m/s²/√Hz, 0.0028 and 0.0031 rad/s/√Hz; the gyro
+# biases drift slowly (1e-4 rad/s/√s).
 # The GNSS white noise is ~0.2–0.3 m (third differences of the fixes); 1 m covers its slower
 # errors.
 # Mounting (measured on this log): x forward (acc x follows the GPS speed's rate), y left (acc
@@ -16,9 +17,12 @@
 model:
   name: planar_ins
   params: {acc_noise: 0.039, gyro_noise: 0.0031, pitch_gyro_noise: 0.0028,
-           gyro_bias_rw: 1.0e-4}
+           gyro_bias_rw: 1.0e-4,
+           # the pitch rate less r·sin φ, the roll from acc y (a_y = v·r + g sin φ); the
+           # yaw rate's sample noise variance (0.031²) taken out of its square
+           lateral_roll: true, yaw_rate_var: 0.00096}
 sensors:
-  acc: {role: input, components: [x]}            # → a_x
+  acc: {role: input, components: [x, y]}         # → a_x, a_y
   gyr: {role: input, components: [x, y, z]}      # → omega_x, omega_y, omega_z
   gnss:
     model: gnss_position

@@ -17,7 +17,7 @@ Motion models (state order):
 * ``odometry``   — ``px py psi`` (inputs ``vx yaw_rate``)
 * ``vehicle_ct`` — ``px py v h omega bgz kl kr`` (ct_polar + gyro z bias + rear radius scales)
 * ``vehicle_4w`` — ``px py v h omega bgz kfl kfr krl krr`` (ct_polar + bias + four radius scales)
-* ``planar_ins`` — ``px py v h theta b_gy b_gz`` (inputs ``a_x omega_x omega_y omega_z``: IMU)
+* ``planar_ins`` — ``px py v h theta b_gy b_gz`` (inputs ``a_x a_y omega_x omega_y omega_z``)
 * ``robot_ct``   — ``px py v h omega bgz kv kw`` (ct_polar + gyro z bias + odometry scales)
 
 Sensor models: ``accelerometer``, ``gyroscope``, ``magnetometer``, ``gnss_position``,
