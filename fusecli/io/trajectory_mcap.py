@@ -11,9 +11,10 @@ topic           message type                   content
                                                ``enu_reference``) and the state has a position
 (inputs)        as in the input                with ``output.mcap_inputs: true``: the input
                                                MCAP / rosbag2 topics copied verbatim (schemas,
-                                               encodings, stamps; not /tf, /tf_static), other
-                                               inputs (CSV, ROS 1 bags) as ``fuse convert``
-                                               writes the streams fuse read (Imu, NavSatFix …)
+                                               encodings, stamps; not /tf, /tf_static), ROS 1
+                                               bag topics re-serialised as CDR, other inputs
+                                               (CSV, stdin) as ``fuse convert`` writes the
+                                               streams fuse read (Imu, NavSatFix …)
 ==============  =============================  =================================================
 
 The copied inputs are registered first, so reading the file back names their streams as the
@@ -300,6 +301,8 @@ def _copy_sources(sources: list[str], stack: ExitStack
             copied = _mcap_source(p, stack)
         elif p.is_dir() or p.suffix.lower() == ".db3":
             copied = _rosbag2_source(p, stack)
+        elif p.is_file() and p.suffix.lower() == ".bag":
+            copied = _rosbag1_source(p, stack)
         else:
             copied = None
         if copied is None:
@@ -403,3 +406,42 @@ def trajectory_from_log(log: SensorLog) -> RunResult | None:
                               + [np.zeros(len(t))] * (3 - len(pcols)))
     return RunResult(t_ns=t, state_names=names, x=x, std=std, quaternion=quat, position=pos,
                      extra=extra)
+
+
+def _rosbag1_source(p: Path, stack: ExitStack) -> tuple[list[RawChannel], RawMessages] | None:
+    """A ROS 1 bag's topics re-serialised as CDR (rosbags: ROS 1 → message → CDR, ~50–90 µs a
+    message), each with the ros2msg text of its own definition (std_msgs/Header keeps seq)."""
+    from rosbags.rosbag1 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from fusecli.io.bag_reader import bag_kind
+
+    if bag_kind(p) != "ros1":
+        return None
+    bag = stack.enter_context(Reader(p))
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    types: dict = {}
+    for conn in bag.connections:
+        data = getattr(conn.msgdef, "data", "")
+        if data:
+            types.update(get_types_from_msg(data, conn.msgtype))
+    ts.register(types)
+    chans, index = [], {}
+    for conn in bag.connections:
+        if conn.topic in _NOT_COPIED:
+            continue
+        try:
+            text, _ = ts.generate_msgdef(conn.msgtype, ros_version=2)
+        except Exception:  # a type without a definition: not copied
+            continue
+        index[conn.id] = len(chans)
+        chans.append(RawChannel(conn.topic, "cdr", conn.msgtype, "ros2msg", text.encode(),
+                                {"offered_qos_profiles": ""}))
+    wanted = [c for c in bag.connections if c.id in index]
+
+    def messages() -> RawMessages:
+        for conn, t, data in bag.messages(connections=wanted):
+            msg = ts.deserialize_ros1(data, conn.msgtype)
+            yield t, t, index[conn.id], bytes(ts.serialize_cdr(msg, conn.msgtype))
+
+    return chans, messages()

@@ -218,12 +218,13 @@ def test_fuse_run_writes_it_staged_and_reports_it(tmp_path, fake_run):
     assert "trajectory.mcap" not in read_manifest(out)["files"]
 
 
-def test_mcap_and_rosbag2_inputs_are_copied_verbatim_and_replay(tmp_path):
+def test_bag_and_mcap_inputs_are_copied_and_replay(tmp_path):
+    """MCAP and rosbag2 topics verbatim, ROS 1 ones re-serialised as CDR: read back equal."""
     from fusecli.io import read_log
     from tests.io.test_bag_reader import write_bag
 
-    for kind in ("mcap", "db3"):
-        bag = write_bag(tmp_path / f"in_{kind}", kind)
+    for kind in ("mcap", "db3", "ros1"):
+        bag = write_bag(tmp_path / (f"in_{kind}" + (".bag" if kind == "ros1" else "")), kind)
         src = next(bag.glob("*.mcap")) if kind == "mcap" else bag
         res = _planar()
         res.raw = read_log(src)
