@@ -96,7 +96,7 @@ def evaluate(overrides: tuple[str, ...] = ()) -> dict:
     hg = np.interp(to, gyr.t_ns, np.concatenate([[0.0], np.cumsum(
         0.5 * (gyr.column("z")[1:] + gyr.column("z")[:-1]) * np.diff(gyr.t_ns) * 1e-9)]))
     tracks["odometry speed + gyro"] = _dead_reckon(to, vx, h0 + hg)
-    ori = log["ori"]
+    ori = read_log([DATA])["ori"]  # the device's frame: the mapping does not read it
     yaw = _imu_yaw(ori.values)
     tracks["odometry speed + IMU orientation"] = _dead_reckon(
         to, vx, np.interp(to, ori.t_ns, yaw))

@@ -35,7 +35,7 @@ filter:
   # b_gy starts at the mean of gyr y over the first 5 s (0.0030 rad/s; a car's pitch rate
   # averages to ~0 over seconds, as a standing one's does), σ 0.002 (noise of a 5 s mean plus a
   # grade change); from 0 ± 0.01 it needs ~15 s of GNSS to converge (σ 0.0026 rad/s at 216 s),
-  # and an outage that starts 9 s into the log ends 100 m off instead of 33 m
+  # and the outage that starts 9 s into the log ends 95 m (15 %) off instead of 17 m (2.8 %)
   init:
     x0: {b_gy: 0.003}
     std: {px: 2, py: 2, v: 10, theta: 0.2, b_gy: 0.002, b_gz: 0.02}
