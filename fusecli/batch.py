@@ -72,19 +72,27 @@ class Job:
 # ----------------------------------------------------------------------------- planning
 
 
-def expand_logs(patterns: Sequence[str]) -> tuple[list[str], list[str]]:
+def expand_logs(patterns: Sequence[str], outroot: str | None = None
+                ) -> tuple[list[str], list[str]]:
     """The logs named by the arguments (globs expanded, ``**`` recursive), and notes.
 
-    A glob never picks up ``*.truth.csv`` files (the truth beside a log, not a log); a glob
-    matching nothing is a note, a plain path that does not exist is kept (its row fails).
+    A glob never picks up ``*.truth.csv`` files (the truth beside a log, not a log) nor
+    anything inside ``outroot`` (earlier outputs); a glob matching nothing is a note, a plain
+    path that does not exist is kept (its row fails).
     """
     logs: list[str] = []
     notes: list[str] = []
     seen: set[str] = set()
+    out = os.path.abspath(outroot) if outroot else None
+
+    def taken(p: str) -> bool:
+        if p.endswith(TRUTH_SUFFIX) or _is_output_file(p):
+            return False
+        return out is None or os.path.commonpath([out, os.path.abspath(p)]) != out
+
     for pat in patterns:
         if _GLOB_CHARS & set(pat):
-            found = sorted(p for p in glob.glob(pat, recursive=True)
-                           if not p.endswith(TRUTH_SUFFIX) and not _is_output_file(p))
+            found = sorted(p for p in glob.glob(pat, recursive=True) if taken(p))
             if not found:
                 notes.append(f"{pat!r} matched no file")
         else:
@@ -162,7 +170,7 @@ def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
               calibration: str | None = None, rerun: bool = True,
               force: bool = False) -> tuple[list[Job], list[str]]:
     """The jobs of a batch (and notes for the user), up-to-date ones marked."""
-    logs, notes = expand_logs(patterns)
+    logs, notes = expand_logs(patterns, outroot)
     if not logs:
         raise InputError("no log to process" + (f" ({'; '.join(notes)})" if notes else ""),
                          where="fuse batch",

@@ -164,3 +164,13 @@ def test_output_folder_names_do_not_collide(tmp_path):
                                 str(tmp_path / "c" / "y.csv"), str(tmp_path / "c" / "y.mcap")])
     assert names == ["a/x", "b/x", "c/y.csv", "c/y.mcap"]
     assert batch.output_names([str(tmp_path / "only.csv")]) == ["only"]
+
+
+def test_globs_skip_truth_files_and_earlier_outputs(tmp_path):
+    for name in ("x.csv", "x.truth.csv", "out/x/trajectory.csv", "out/x/other.csv", "sub/y.csv"):
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text("t\n")
+    logs, notes = batch.expand_logs([str(tmp_path / "**" / "*.csv"), str(tmp_path / "z*.csv")],
+                                    str(tmp_path / "out"))
+    assert [Path(p).relative_to(tmp_path).as_posix() for p in logs] == ["sub/y.csv", "x.csv"]
+    assert len(notes) == 1 and "z*.csv" in notes[0]
