@@ -1,14 +1,20 @@
-"""End-to-end benchmark of ``fuse run configs/ahrs.yaml`` on a long simulated log.
+"""End-to-end benchmark of ``fuse run`` on a long simulated log: ahrs and rigid_body + RTS.
 
-Simulates 1 h of a 400 Hz IMU + 50 Hz magnetometer as a canonical CSV (1.44 M rows), then runs
-``fuse run configs/ahrs.yaml LOG -o OUT`` in a fresh process (parsing, calibration, filter,
-smoother, CSV + TUM + RRD writing) and prints the wall time, the peak RSS (of that process
-alone, from ``wait4``) and the per-stage timings of report.json. Targets: ahrs ≤ 15 s wall,
-≤ 1.5 GB peak RSS (run issue); rigid_body with the RTS smoother ≤ 2 GB (issue 13).
+Simulates 1 h of a 400 Hz IMU + 50 Hz magnetometer as a canonical CSV (1.44 M rows; or takes
+``--log``), then runs ``fuse run CONFIG LOG -o OUT`` in a fresh process per config (parsing,
+calibration, filter, smoother, all output files) and prints the wall time, the peak RSS (of
+that process alone, from ``wait4``) and the per-stage timings of report.json. Configs: ahrs
+(the attitude engine) and rigid_body (the 22-state generic EKF with the RTS smoother).
+Targets: ahrs ≤ 15 s wall and ≤ 1.2 GB peak RSS, rigid_body + RTS ≤ 2 GB (issue 13).
 
-    python benchmarks/bench_run.py [--minutes 60] [--keep DIR]
+``--chunking`` measures instead, in one process, what running the generic filter's compiled
+loop in chunks (so that it can report progress) costs against one call over the whole log:
+rigid_body's forward pass over the log, the two ways alternated, loop time only.
+
+    python benchmarks/bench_run.py [--minutes 60] [--log LOG.csv] [--keep DIR]
     python benchmarks/bench_run.py --config configs/rigid_body.yaml [--set output.rerun=false]
         [--estimate-only]   (read + filter + smoother in a process, no files written)
+    python benchmarks/bench_run.py --chunking --log /tmp/long/phone1h.csv [--repeat 2]
 """
 
 from __future__ import annotations
@@ -24,7 +30,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 #: peak RSS target per config [MB]
-TARGET_MB = {"ahrs.yaml": 1500, "rigid_body.yaml": 2000}
+TARGET_MB = {"ahrs.yaml": 1200, "rigid_body.yaml": 2000}
+#: wall-time target per config [s]
+TARGET_S = {"ahrs.yaml": 15}
+DEFAULT_CONFIGS = ("ahrs.yaml", "rigid_body.yaml")
 
 
 def measured(cmd: list[str]) -> tuple[float, float, int]:
@@ -45,54 +54,125 @@ def make_log(path: Path, minutes: float, seed: int = 5) -> None:
                     "--seed", str(seed)], check=True)
 
 
+def chunking_cost(log: Path, config: str, repeat: int) -> None:
+    """Forward-pass loop time of the generic filter, chunked (adaptive) vs one call, in turn."""
+    import numpy as np
+
+    from fusecli.config import load_config
+    from fusecli.engines import get_engine
+    from fusecli.filters import loop
+    from fusecli.io import read_log
+
+    cfg = load_config(config, ["filter.smoother=none", "output.rerun=false"])
+    data = read_log([str(log)], cfg.input)
+    spent = {"chunked": [], "one call": []}
+    calls = {"chunked": 0, "one call": 0}
+    run_chunked = loop.run_chunked
+
+    def timed(mode: str) -> None:
+        def wrapper(call, a, b, report=None, chunk=None):  # type: ignore[no-untyped-def]
+            def counted(c0: int, c1: int) -> tuple[int, int]:
+                calls[mode] += 1
+                return call(c0, c1)
+
+            t0 = time.perf_counter()
+            out = run_chunked(counted, a, b, report, 1 << 62 if mode == "one call" else chunk)
+            spent[mode][-1] += time.perf_counter() - t0
+            return out
+
+        loop.run_chunked = wrapper
+        spent[mode].append(0.0)
+        try:
+            get_engine(cfg.model_name)(cfg, data)
+        finally:
+            loop.run_chunked = run_chunked
+
+    timed("chunked")  # warm-up (compilation, first touch of the arrays), not counted
+    spent["chunked"].clear()
+    calls["chunked"] = 0
+    order = ["one call", "chunked", "chunked", "one call"] * repeat
+    for mode in order[: 2 * repeat]:
+        timed(mode)
+    n_ev = 2 * len(data["acc"])  # acc and gyro events
+    best = {m: min(v) for m, v in spent.items()}
+    for m, v in spent.items():
+        print(f"  {m:8s}: loop {', '.join(f'{x:.2f}' for x in v)} s "
+              f"({calls[m] // len(v)} calls per pass); best {n_ev / best[m] / 1e3:.0f} k "
+              "events/s")
+    cost = best["chunked"] / best["one call"] - 1.0
+    med = np.median(spent["chunked"]) / np.median(spent["one call"]) - 1.0
+    print(f"chunking cost, {Path(config).stem} forward pass: {100 * cost:+.1f} % loop time "
+          f"(best of {repeat}; medians {100 * med:+.1f} %; target ≤ 3 %)")
+
+
+def run_config(config: str, log: Path, out: Path, warm: Path, sets: list[str],
+               estimate_only: bool) -> None:
+    """Measure one ``fuse run`` of a config in a fresh process and print its numbers."""
+    # warm the numba cache once (a user's second run), then measure a fresh process
+    subprocess.run([sys.executable, "-m", "fusecli", "run", config,
+                    str(REPO / "sample_logs" / "phone.csv"), "-o", str(warm), "-q"],
+                   check=True)
+    args = [a for s in sets for a in ("--set", s)]
+    wall, peak_mb, code = measured([sys.executable, "-m", "fusecli", "run", config,
+                                    str(log), "-o", str(out), "-q", *args])
+    if code:
+        raise SystemExit(f"fuse run failed (exit {code})")
+    report = json.loads((out / "report.json").read_text())
+    name = Path(config).name
+    target, target_s = TARGET_MB.get(name), TARGET_S.get(name)
+    smoother = report.get("filter", {}).get("smoother")
+    print(f"fuse run {name} {' '.join(sets)} (smoother {smoother}): {wall:.2f} s wall"
+          + (f" (target ≤ {target_s} s)" if target_s else "")
+          + f", peak RSS {peak_mb:.0f} MB"
+          + (f" (target ≤ {target} MB)" if target else ""))
+    if estimate_only:
+        src = ("from fusecli.config import load_config; from fusecli.pipeline import run; "
+               f"r = run(load_config({config!r}, {sets!r}), [{str(log)!r}]); "
+               "print(r.report['timings'])")
+        wall_e, peak_e, _ = measured([sys.executable, "-c", src])
+        print(f"  estimation only (read, filter, smoother; no writing): {wall_e:.2f} s "
+              f"wall, peak RSS {peak_e:.0f} MB")
+    print("  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items()
+                                   if isinstance(v, int | float)))
+    for p in sorted(out.iterdir()):
+        if p.is_file():
+            print(f"  {p.name}: {p.stat().st_size / 1e6:.1f} MB")
+
+
 def main() -> None:
     """Run the benchmark."""
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=60.0)
+    ap.add_argument("--log", type=Path, default=None,
+                    help="Use this log instead of simulating one.")
     ap.add_argument("--keep", type=Path, default=None, help="Keep the log and outputs here.")
-    ap.add_argument("--config", default=str(REPO / "configs" / "ahrs.yaml"))
+    ap.add_argument("--config", action="append", default=None,
+                    help="Config to run (repeatable; default: ahrs and rigid_body).")
     ap.add_argument("--set", action="append", default=[], help="Passed to fuse run --set.")
     ap.add_argument("--estimate-only", action="store_true",
                     help="Also measure fusecli.pipeline.run alone (no output files).")
+    ap.add_argument("--chunking", action="store_true",
+                    help="Measure the cost of the chunked generic loop instead (one process).")
+    ap.add_argument("--repeat", type=int, default=2, help="Passes per mode for --chunking.")
     args = ap.parse_args()
+    configs = args.config or [str(REPO / "configs" / c) for c in DEFAULT_CONFIGS]
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        log = work / "long.csv"
+        log = args.log or work / "long.csv"
         if not log.exists():
             t0 = time.perf_counter()
             make_log(log, args.minutes)
             print(f"simulated {args.minutes:g} min in {time.perf_counter() - t0:.1f} s "
                   f"({log.stat().st_size / 1e6:.0f} MB)")
-        out = work / "out"
-        # warm the numba cache once (a user's second run), then measure a fresh process
-        subprocess.run([sys.executable, "-m", "fusecli", "run", args.config,
-                        str(REPO / "sample_logs" / "phone.csv"), "-o", str(work / "warm"),
-                        "-q"], check=True)
-        sets = [a for s in args.set for a in ("--set", s)]
-        wall, peak_mb, code = measured([sys.executable, "-m", "fusecli", "run", args.config,
-                                        str(log), "-o", str(out), "-q", *sets])
-        if code:
-            raise SystemExit(f"fuse run failed (exit {code})")
-        report = json.loads((out / "report.json").read_text())
-        name = Path(args.config).name
-        target = TARGET_MB.get(name)
-        print(f"fuse run {name} {' '.join(args.set)}: {wall:.2f} s wall"
-              + (" (target ≤ 15 s)" if name == "ahrs.yaml" else "")
-              + f", peak RSS {peak_mb:.0f} MB"
-              + (f" (target ≤ {target} MB)" if target else ""))
-        if args.estimate_only:
-            src = ("from fusecli.config import load_config; from fusecli.pipeline import run; "
-                   f"r = run(load_config({args.config!r}, {args.set!r}), [{str(log)!r}]); "
-                   "print(r.report['timings'])")
-            wall_e, peak_e, _ = measured([sys.executable, "-c", src])
-            print(f"  estimation only (read, filter, smoother; no writing): {wall_e:.2f} s "
-                  f"wall, peak RSS {peak_e:.0f} MB")
-        print("  stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in report["timings"].items()))
-        for name in ("trajectory.csv", "trajectory.tum", "recording.rrd", "report.json"):
-            p = out / name
-            if p.exists():
-                print(f"  {name}: {p.stat().st_size / 1e6:.1f} MB")
+        if args.chunking:
+            chunking_cost(log, args.config[0] if args.config else
+                          str(REPO / "configs" / "rigid_body.yaml"), args.repeat)
+            return
+        for config in configs:
+            run_config(config, log, work / f"out_{Path(config).stem}",
+                       work / f"warm_{Path(config).stem}", args.set, args.estimate_only)
 
 
 if __name__ == "__main__":

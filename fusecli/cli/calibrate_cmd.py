@@ -22,12 +22,16 @@ from fusecli.cli.options import FORMAT, INPUT
 @click.option(
     "-o", "--output", default="-", show_default=True, help="Output YAML path, or - for stdout."
 )
+@click.option("--quiet", "-q", is_flag=True,
+              help="No progress bars or progress messages on stderr (results and warnings "
+                   "are still printed).")
 def command(
     logs: tuple[str, ...],
     config_path: str | None,
     mapping: str | None,
     fmt: str | None,
     output: str,
+    quiet: bool = False,
 ) -> None:
     """Calibrate sensors from a log and write one YAML with every parameter.
 
@@ -58,16 +62,24 @@ def command(
     from fusecli.config import CalibrateConfig, load_calibrate_config
 
     cfg = load_calibrate_config(config_path) if config_path is not None else CalibrateConfig()
-    log = read_log(list(logs), mapping if mapping is not None else cfg.input, fmt)
-    for w in log.warnings:
-        click.echo(f"fuse: warning: {w}", err=True)
+    from fusecli import progress
     from fusecli.jitnotice import compile_notice
 
-    def say(msg: str) -> None:
-        click.echo(f"fuse calibrate: {msg}", err=True)
+    with progress.shown(not quiet):  # bars (reading, calibrating) on a terminal unless -q
+        log = read_log(list(logs), mapping if mapping is not None else cfg.input, fmt)
+        for w in log.warnings:
+            click.echo(f"fuse: warning: {w}", err=True)
+        with progress.task("calibrating", unit="step") as bar:
+            def note(msg: str) -> None:
+                if not quiet:
+                    progress.echo(f"fuse calibrate: {msg}")
 
-    with compile_notice(say):
-        calib = calibrate_log(log, cfg, progress=say)
+            def step(msg: str) -> None:
+                bar.update()  # a step of the calibration finished
+                note(msg)
+
+            with compile_notice(note):
+                calib = calibrate_log(log, cfg, progress=step)
     for what, why in calib.not_calibrated.items():
         click.echo(f"fuse calibrate: not calibrated: {what}: {why}", err=True)
     text = dump_calibration(calib)

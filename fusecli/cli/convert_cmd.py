@@ -32,8 +32,10 @@ if TYPE_CHECKING:
               help="Apply a calibration from `fuse calibrate` (every part: gyro/acc offset, "
                    "sensitivity, misalignment, bias track; magnetometer hard/soft iron and "
                    "its nonlinear section; wheel radii) before writing; - reads it from stdin.")
+@click.option("--quiet", "-q", is_flag=True,
+              help="No progress bars on stderr (messages and warnings are still printed).")
 def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output: str,
-            calibration: str | None = None) -> None:
+            calibration: str | None = None, quiet: bool = False) -> None:
     """Convert a log to canonical CSV (SI units, one wide file) or to ROS 2 MCAP.
 
     A trajectory.csv written by `fuse run` converts to nav_msgs/Odometry and /tf (every row;
@@ -69,23 +71,27 @@ def command(logs: tuple[str, ...], mapping: str | None, fmt: str | None, output:
     if suffix == ".mcap" and logs and all(Path(p).suffix.lower() == ".tum" for p in logs):
         _tum_mcap(logs, output)  # a TUM trajectory (t tx ty tz qx qy qz qw): Odometry, /tf
         return
-    log = read_log(list(logs), mapping, fmt)
-    for w in log.warnings:
-        click.echo(f"fuse: warning: {w}", err=True)
-    if calib is not None:
-        log = _calibrated(log, calib)
-    if output == "-" or suffix == ".csv":
-        write_canonical_csv(log, output)
-    elif suffix == ".mcap":
-        from fusecli.io.trajectory_mcap import trajectory_from_log
+    from fusecli import progress
 
-        traj = trajectory_from_log(log)
-        if traj is not None:  # a trajectory.csv: Odometry, /tf (and NavSatFix)
-            _trajectory_mcap(traj, logs, output)
-        else:
-            from fusecli.io.mcap_writer import write_mcap
+    with progress.shown(not quiet):  # bars (reading, writing) on a terminal unless -q
+        log = read_log(list(logs), mapping, fmt)
+        for w in log.warnings:
+            click.echo(f"fuse: warning: {w}", err=True)
+        if calib is not None:
+            log = _calibrated(log, calib)
+        with progress.task(f"writing {Path(output).name if output != '-' else 'stdout'}"):
+            if output == "-" or suffix == ".csv":
+                write_canonical_csv(log, output)
+            elif suffix == ".mcap":
+                from fusecli.io.trajectory_mcap import trajectory_from_log
 
-            write_mcap(log, output)
+                traj = trajectory_from_log(log)
+                if traj is not None:  # a trajectory.csv: Odometry, /tf (and NavSatFix)
+                    _trajectory_mcap(traj, logs, output)
+                else:
+                    from fusecli.io.mcap_writer import write_mcap
+
+                    write_mcap(log, output)
     if output != "-":
         counts = [f"{k} {len(s)}" for k, s in log.items()]
         more = f", and {len(counts) - 12} more streams" if len(counts) > 12 else ""

@@ -116,3 +116,21 @@ def test_library_calls_are_silent(capsys: pytest.CaptureFixture[str]) -> None:
     progress.echo("a message")
     captured = capsys.readouterr()
     assert captured.err == "a message\n" and captured.out == ""
+
+
+@pytest.mark.parametrize("command", ["convert", "calibrate"])
+def test_convert_and_calibrate_bars(command: str, repo: Path, tmp_path: Path) -> None:
+    """fuse convert / calibrate on a terminal: the reading bar (and writing / calibrating);
+    with -q none."""
+    out = str(tmp_path / ("log.csv" if command == "convert" else "calib.yaml"))
+    short = tmp_path / "short.csv"  # 15 s of the sample: enough for a rest and a mag fit
+    lines = (repo / "sample_logs/phone.csv").read_text().splitlines(keepends=True)
+    short.write_text("".join(lines[:1500]))
+    args = [command, str(short), "-o", out]
+    code, text = _run_on_pty(args)
+    assert code == 0, text
+    assert "reading short.csv" in text and "B/s" in text, text
+    assert ("writing log.csv" if command == "convert" else "calibrating") in text, text
+    code, text = _run_on_pty([*args, "-q"])
+    assert code == 0, text
+    assert "reading" not in text and "B/s" not in text and "%|" not in text, text
