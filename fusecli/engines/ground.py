@@ -27,7 +27,7 @@ from fusecli.log import Stream
 
 #: inputs of motion models that are a yaw rate (vertical axis) or a forward acceleration
 VERTICAL_INPUTS = ("omega_z", "yaw_rate")
-HORIZONTAL_INPUTS = ("a_x",)
+HORIZONTAL_INPUTS = ("a_x", "a_y")
 #: sensor models that read the vertical gyro axis
 VERTICAL_SENSORS = ("yaw_rate_gyro",)
 #: window at the start of the log whose mean accelerometer reading is taken as gravity [s]

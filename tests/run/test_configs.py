@@ -116,11 +116,11 @@ def test_robot_on_the_husky_log(shared_data, tmp_path):
     assert "gravity on +y" in bad.err
 
 
-@pytest.mark.parametrize(("start", "driven_m", "bound"), [(240.0, 498.4, 0.05),
+@pytest.mark.parametrize(("start", "driven_m", "bound"), [(240.0, 498.4, 0.02),
                                                       (300.0, 755.4, 0.04)])
 def test_car_ins_outage_on_the_highway_log(shared_data, start, driven_m, bound):
     """car_ins.yaml with GNSS withheld for 30 s: the forward filter ends the outage within
-    `bound` of the distance driven (measured 17.2 m = 3.5 % from 240 s, 15.8 m = 2.1 % from
+    `bound` of the distance driven (measured 1.8 m = 0.4 % from 240 s, 20.5 m = 2.7 % from
     300 s; constant velocity from the last two fixes: 385 m, 298 m); the mounting is reported
     (acc x tilted, gyr z off vertical) and the pitch state finds the 6.4° nose-up mounting."""
     from fusecli.config import load_config
