@@ -259,7 +259,7 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
     written: dict[str, str] = {}
     t0 = time.perf_counter()
     with Staging(out, inputs=input_files(inputs), command=command) as stage, \
-            ThreadPoolExecutor(max_workers=1) as pool, \
+            ThreadPoolExecutor(max_workers=2) as pool, \
             progress.task("writing", unit="file") as bar:
         # text files are formatted by a compiled kernel that releases the GIL: write them in
         # a thread while the recording is logged (two cores: ~the time of the slower one)
@@ -268,13 +268,14 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
                 write_trajectory_csv(result, stage.path("trajectory.csv"))
             if has_pose:
                 write_tum(result, stage.path("trajectory.tum"))
-            if plots:  # report.html (output.plots): matplotlib, after the text, in this thread
-                from fusecli.io.report_html import write_report_html
 
-                t_plots = time.perf_counter()
-                write_report_html(result, stage.path("report.html"), title=cfg.source,
-                                  world=cfg.output.frame)
-                result.report["timings"]["plots_s"] = time.perf_counter() - t_plots
+        def report_page() -> None:  # report.html (output.plots): matplotlib, a thread of its own
+            from fusecli.io.report_html import write_report_html
+
+            t_plots = time.perf_counter()
+            write_report_html(result, stage.path("report.html"), title=cfg.source,
+                              world=cfg.output.frame)
+            result.report["timings"]["plots_s"] = time.perf_counter() - t_plots
 
         has_pose = cfg.output.tum and (result.quaternion is not None
                                        or result.position is not None)
@@ -283,6 +284,7 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
                 + ("report.html",) * plots:
             stage.path(name)  # create the staged names before the thread uses them
         text = pool.submit(text_files)
+        page = pool.submit(report_page) if plots else None
         if rerun and cfg.output.rerun:
             from fusecli.io.rerun_writer import write_recording
 
@@ -303,6 +305,8 @@ def write_outputs(result: RunResult, cfg: Config, outdir: str | Path, *,
             result.report["timings"]["mcap_s"] = time.perf_counter() - t_mcap
             bar.update()
         text.result()
+        if page is not None:
+            page.result()
         bar.update(cfg.output.csv + has_pose)
         if cfg.output.csv:
             written["trajectory"] = str(out / "trajectory.csv")

@@ -47,7 +47,7 @@ MAX_SMOOTH = 250_000
 MAX_POINTS = 5000
 #: most markers of rejected updates per sensor (a marker costs more to draw than a vertex)
 MAX_MARKERS = 1500
-DPI = 80
+DPI = 72
 _W = 11.0  # figure width [in]
 ROW_IN = 2.0  # height of one row of a time plot [in] (a figure: 0.7 + ROW_IN · rows)
 _COLORS = ("#d64545", "#3a9a3a", "#3f62d6", "#888888")
@@ -157,9 +157,9 @@ def _fig_attitude(r: RunResult, tm: _Time) -> tuple[Any, str] | None:
             ax.plot(tm(np.asarray(t)[k][ok]), rpy[:, j], lw=0.7, color="#444444", alpha=0.6,
                     ls="--", label=label)
         ax.set_ylabel(name)
-        if name.startswith("yaw"):
+        if not name.startswith("pitch"):
             ax.set_ylim(-185, 185)
-        ax.legend(loc="upper right", fontsize="small")
+    axes[0].legend(loc="upper right", fontsize="small", ncol=3)  # the same in every row
     axes[-1].set_xlabel("time since start [s]")
     note = ("±σ: the filter's attitude-error σ mapped to the angles" if sd is not None
             else "no σ of the angles in this result")
