@@ -261,7 +261,9 @@ def _fig_nis(r: RunResult, tm: _Time) -> tuple[Any, str] | None:
         ax.legend(loc="upper right", fontsize="small")
     axes[-1].set_xlabel("time since start [s]")
     return fig, ("Normalised innovation squared per update attempt (log scale), the χ² gate "
-                 "and the updates it rejected.")
+                 "and the rejected updates (by the gate, or by the engine's own checks: a "
+                 "rejection below the gate is e.g. a magnetometer sample whose field norm or "
+                 "dip is disturbed).")
 
 
 def _fig_biases(r: RunResult, tm: _Time) -> tuple[Any, str] | None:
