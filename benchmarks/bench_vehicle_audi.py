@@ -7,7 +7,7 @@ GPS track after 20, 40 and 60 s of outage and at its end, as metres and as % of 
 driven in the outage (integrated wheel speeds) — next to dead reckoning from the filter's
 state at the cut with the rear wheels and nominal radii.
 
-    python benchmarks/bench_vehicle_audi.py [--fraction 0.6] [--config CFG] [--set key=value]
+    python benchmarks/bench_vehicle_audi.py [--fraction 0.5 0.6 0.7] [--config CFG] [--set k=v]
 """
 
 from __future__ import annotations
@@ -97,13 +97,26 @@ def main() -> None:
     """Print the outage errors."""
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--fraction", type=float, default=0.6)
+    ap.add_argument("--fraction", type=float, nargs="+", default=[0.6],
+                    help="GNSS kept for this fraction of the drive (several: one run each)")
     ap.add_argument("--config", type=Path, default=None)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     args = ap.parse_args()
-    r = outage_errors(args.fraction, config=args.config, overrides=tuple(args.overrides))
     name = (args.config or Path("configs/vehicle.yaml")).name
-    print(f"Audi drive1, GNSS for the first {100 * args.fraction:.0f} %, then a "
+    ends = []
+    for fraction in args.fraction:
+        r = outage_errors(fraction, config=args.config, overrides=tuple(args.overrides))
+        _print(name, fraction, r)
+        e, d, _ = list(r["marks"].values())[-1]
+        ends.append(100 * e / d)
+    if len(ends) > 1:
+        print("end-of-outage error, % of the distance: "
+              + ", ".join(f"{f:.2f}: {e:.2f} %" for f, e in zip(args.fraction, ends, strict=True))
+              + f"; mean {np.mean(ends):.2f} %")
+
+
+def _print(name: str, fraction: float, r: dict) -> None:
+    print(f"Audi drive1, GNSS for the first {100 * fraction:.0f} %, then a "
           f"{r['outage_s']:.0f} s outage ({r['fixes_held_back']} fixes held back, "
           f"{r['distance_m']:.0f} m driven):")
     print(f"  {name}: scales at the cut " + ", ".join(f"{k} {v:.5f}"
@@ -118,7 +131,6 @@ def main() -> None:
         pct = 100 * e / d if d > 0 else float("nan")
         print(f"  {s:14.0f}   {d:12.0f}   {e:14.1f} ({pct:5.2f} %)            {edr:10.1f}")
     print(f"  over the outage: max {r['max_m']:.1f} m, RMS {r['rms_m']:.1f} m")
-
 
 if __name__ == "__main__":
     main()

@@ -27,7 +27,10 @@ sensors:
     components: [z]
   gnss:
     model: gnss_position
-    std: 3.0          # consumer GPS
+    # consumer GPS: 5 m is the cross-track residual std of this GPS about the smoothed
+    # wheel track (4.5 m; its errors are correlated over ~3 fixes and it lags behind the car
+    # by up to 30 m while it accelerates from a standstill)
+    std: 5.0
     params:
       dim: 2
       # the Audi logger records a fix ~0.75 s after the instant it describes: scanning the
@@ -35,11 +38,12 @@ sensors:
       # at 0.5–1.0 s (along-track mean −4.5 m at 0 s, +1.6 m at 0.75 s); set 0 for a
       # receiver that stamps its fixes (the simulated car sample)
       latency: 0.75
-    # ungated: this GPS holds its position at standstill and jumps ~20 m when the car
-    # starts; a 0.9999 gate (timeout 5 s) rejected 8–28 of 57 fixes and the covariance
-    # matching after the timeout let one large innovation rewrite the radius scales
-    # (end-of-outage error 6–200 m instead of 2–9 m, bench_vehicle_audi.py)
-    gate: false
+    # gated; after 15 s of rejections the fixes are taken again with the position's
+    # covariance matched to them (the wheels' learnt scales keep dead reckoning within ~1 %
+    # over 15 s, longer than this GPS's lag after a start; with a 5 s timeout the lagging
+    # fixes were forced in while the car accelerated and the heading was lost)
+    gate: 0.9999
+    gate_timeout: 15
 filter:
   # the initial heading is the direction of the first GNSS displacement of ≥ 20 m (σ 0.3 rad)
   type: ekf

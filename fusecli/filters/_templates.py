@@ -134,9 +134,17 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
                     # rejected for gate_timeout: inflate P by covariance matching (E NIS = m)
                     # and apply this one ungated; NIS reported is the one the gate saw
                     lam = max(1.0, nis / m)
-                    _la.scale(P, lam)
-                    if smooth:  # the smoother's prior at this event is the inflated one
-                        _la.scale(sm_Pp[e - e0], lam)
+                    inflated = False
+                    if {is_ekf}:  # on the measured states only (ekf.inflate_measured)
+                        if smooth:
+                            inflated = _ekf.inflate_measured(P, He[:m], lam, sm_Pp[e - e0],
+                                                             True)
+                        else:
+                            inflated = _ekf.inflate_measured(P, He[:m], lam, P, False)
+                    if not inflated:
+                        _la.scale(P, lam)
+                        if smooth:  # the smoother's prior at this event is the inflated one
+                            _la.scale(sm_Pp[e - e0], lam)
                     nis_gate = nis
                     ts = 0.0
                     flag |= _lp.FORCED

@@ -315,3 +315,52 @@ def ekf_update_auto(x: Array, P: Array, y: Array, yhat: Array, H: Array, R: Arra
     if diag:
         return ekf_update_seq(x, P, y, yhat, Hm, R, thr, qs, W, xtmp, nzi)
     return ekf_update(x, P, y, yhat, Hm, R, thr, qs, W, xtmp)
+
+
+@njit(cache=True)
+def inflate_measured(P: Array, He: Array, lam: float, P2: Array, both: bool) -> bool:
+    """Covariance matching after a gate timeout, additive and without new correlations:
+    ``ΔP = (λ−1) Mᵀ S_p M`` with ``S_p = Hₑ P Hₑᵀ``, ``M = S_d⁻¹ Hₑ D``, ``D = diag(P)``,
+    ``S_d = Hₑ D Hₑᵀ``, so that ``Hₑ (P + ΔP) Hₑᵀ = λ S_p`` — the innovation covariance that
+    scaling all of P by λ gives — while the increment lies on the states the measurement
+    sees, spread by their variances. A GNSS run rejected for the timeout then makes the
+    position uncertain, not the wheel-radius scales or biases merely correlated with it:
+    scaling P by λ (up to NIS/m ≈ 10³ after a long run) let the next fix rewrite those
+    through their inflated correlations (radius scales driven negative on a real drive).
+    The same ΔP goes to ``P2`` when ``both`` (the smoother's stored prior). False when
+    ``S_d`` or ``S_p`` has a non-positive diagonal (nothing changed)."""
+    m = He.shape[0]
+    n = P.shape[0]
+    U = np.empty((n, m))
+    for i in range(n):
+        for k in range(m):
+            U[i, k] = P[i, i] * He[k, i]
+    Sd = He @ U
+    Sp = He @ (P @ He.T)
+    for i in range(m):
+        if not Sd[i, i] > 0.0 or not Sp[i, i] > 0.0:
+            return False
+        for j in range(i):
+            a = 0.5 * (Sp[i, j] + Sp[j, i])
+            Sp[i, j] = a
+            Sp[j, i] = a
+            b = 0.5 * (Sd[i, j] + Sd[j, i])
+            Sd[i, j] = b
+            Sd[j, i] = b
+    M = np.linalg.solve(Sd, U.T)  # (m, n)
+    SM = Sp @ M
+    c = lam - 1.0
+    for i in range(n):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(m):
+                acc += M[k, i] * SM[k, j]
+            d = c * acc
+            P[i, j] += d
+            if i != j:
+                P[j, i] += d
+            if both:
+                P2[i, j] += d
+                if i != j:
+                    P2[j, i] += d
+    return True
