@@ -212,6 +212,34 @@ def _other_groups(r: RunResult) -> dict[str, list[tuple[int, str]]]:
                for m in bias_means):
             continue
         out[label] = members
+    return _merge_lone_states(out)
+
+
+def _merge_lone_states(groups: dict[str, list[tuple[int, str]]]
+                       ) -> dict[str, list[tuple[int, str]]]:
+    """Neighbouring one-state groups named alike (same first letter and length: the wheel
+    scales kfl kfr krl krr) share one plot: fewer rows, each still labelled."""
+    out: dict[str, list[tuple[int, str]]] = {}
+    run: list[tuple[str, list[tuple[int, str]]]] = []
+
+    def flush() -> None:
+        if len(run) > 1:
+            out[" ".join(label for label, _ in run)] = [m for _, ms in run for m in ms]
+        elif run:
+            out[run[0][0]] = run[0][1]
+        run.clear()
+
+    for label, members in groups.items():
+        lone = len(members) == 1
+        if lone and run and (label[0], len(label)) == (run[0][0][0], len(run[0][0])):
+            run.append((label, members))
+            continue
+        flush()
+        if lone:
+            run.append((label, members))
+        else:
+            out[label] = members
+    flush()
     return out
 
 

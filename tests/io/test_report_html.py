@@ -165,3 +165,15 @@ def test_euler_sigma_is_the_first_order_map_of_the_world_attitude_error():
     np.testing.assert_allclose(got, np.degrees(np.sqrt(want)), rtol=1e-4)
     fast = sv.roll_pitch_yaw(qw)
     np.testing.assert_allclose(fast, e0, atol=1e-12)
+
+
+def test_lone_states_named_alike_share_a_row():
+    n = 50
+    names = ("v", "h", "kfl", "kfr", "krl", "krr")
+    r = RunResult(t_ns=np.arange(n, dtype=np.int64) * 10_000_000, state_names=names,
+                  x=np.random.default_rng(1).normal(size=(n, 6)), std=np.full((n, 6), 0.1))
+    groups = rh._other_groups(r)
+    assert list(groups) == ["v", "h", "kfl kfr krl krr"]
+    fig, _ = rh._fig_states(r, rh._Time(r))
+    assert len(fig.axes) == 3
+    assert [t.get_text() for t in fig.axes[2].get_legend().get_texts()] == list(names[2:])
