@@ -111,7 +111,7 @@ REFUSED = [
     (GEN, ["model.name=atitude"], r"did you mean 'attitude'\? valid models: attitude,",
      "model.name"),
     (GEN, ["model.name=curvature"], r"sensor model, not a motion model", "model.name"),
-    (GEN, ["filter.ukf.alpha=0", "filter.type=ukf"], r"'alpha' must be > 0", "ukf.alpha"),
+    (GEN, ["filter.ukf.alpha=0", "filter.type=ukf"], r"'alpha' must be ≥ 0.0001", "ukf.alpha"),
     (GEN, ["filter.ukf.alpha=0.5"], r"filter.ukf is set but filter.type is 'ekf'",
      "filter.ukf"),
     (GEN, ["filter.pf.particles=lots"], r"whole number", "filter.pf.particles"),
@@ -360,13 +360,6 @@ def test_every_key_has_an_effect_or_is_refused(key, monkeypatch, tmp_path_factor
     assert changed != reference, f"{key} changed nothing the engine receives"
 
 
-# --------------------------------------------------------------------------- other schemas
-
-
-@pytest.mark.parametrize(("text", "match"), [
-    ("calibrate: {vehicle: {track: -1}}", r"calibrate.vehicle.track.*> 0"),
-    ("calibrate: {standstil: {}}", r"did you mean 'standstill'"),
-    ("calibrate: {standstill: {false_alarm: 1}}", r"false_alarm.*< 1"),
 def _result() -> Any:
     """A small planar RunResult (positions, a heading quaternion, std) to write out."""
     from fusecli.results import RunResult
@@ -406,6 +399,13 @@ def _written(cfg: Any, outdir: Path) -> dict[str, Any]:
     return files
 
 
+# --------------------------------------------------------------------------- other schemas
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("calibrate: {vehicle: {track: -1}}", r"calibrate.vehicle.track.*> 0"),
+    ("calibrate: {standstil: {}}", r"did you mean 'standstill'"),
+    ("calibrate: {standstill: {false_alarm: 1}}", r"false_alarm.*< 1"),
     ("calibrate: {noise: {sigma_gyr: [1, 2]}}", r"one value or 3"),
     ("calibrate: {allan_min_s: .inf}", r"finite"),
     ("model: {name: attitude}", r"unknown key 'model' in the calibrate config"),
