@@ -15,7 +15,7 @@ sensors:
     components: [vx, wz]
     # the odometry's errors are wheel slip (skid steering), not white: its sample-to-sample
     # noise (0.015 m/s, 0.007 rad/s) as std makes the filter trust it too much (GNSS NIS
-    # mean 3.2 instead of 2.8, closure 4.7 m instead of 4.3 m)
+    # mean 3.3 instead of 2.9, closure vs GNSS 5.1 m instead of 4.5 m)
     std: [0.05, 0.1]
   gyr:
     model: yaw_rate_gyro

@@ -90,9 +90,9 @@ def test_config_runs_on_sample(config, tmp_path):
 
 def test_robot_on_the_husky_log(shared_data, tmp_path):
     """robot.yaml on the Husky MCAP (no truth): the GNSS residuals with the fixes' own
-    covariance as R are χ²-like (measured NIS mean 2.84, 23 of 989 rejected), the odometry's
+    covariance as R are χ²-like (measured NIS mean 2.90, 27 of 989 rejected), the odometry's
     turn-rate scale is learnt (kw 0.75: skid steering) and the fused drive's end-to-start
-    vector agrees with the GNSS's (13.5 m apart) to 4.3 m; without the mapping's axes the
+    vector agrees with the GNSS's (13.5 m apart) to 4.5 m; without the mapping's axes the
     gyro z axis is refused as horizontal."""
     from fusecli.config import load_config
     from fusecli.io import read_log
