@@ -113,7 +113,7 @@ SCHEMA: dict[str, dict[str, str]] = {
                "ukf": "unscented filter options", "pf": "particle filter options",
                "memory_budget": "RAM of the RTS smoother's stored pass (bytes or '512 MB')"},
     "filter.init": {"x0": "initial state by name", "std": "initial std by (error-)state name"},
-    "filter.ukf": {"alpha": "spread of the sigma points (> 0)", "beta": "prior knowledge (2)",
+    "filter.ukf": {"alpha": "spread of the sigma points (1e-4 … 10)", "beta": "prior knowledge (2)",
                    "kappa": "secondary scaling", "points": "unscented or cubature"},
     "filter.pf": {"particles": f"number of particles (1 … {MAX_PARTICLES})",
                   "resampling": ", ".join(RESAMPLING),
@@ -823,13 +823,19 @@ def _init(f: YDict) -> InitConfig:
     return InitConfig(_frozen(out["x0"]), _frozen(out["std"]), _frozen(wheres))
 
 
+#: smallest UKF α (the usual range is 1e-4 … 1, Wan & van der Merwe 2000)
+UKF_MIN_ALPHA = 1e-4
+
+
 def _filter(tree: YDict) -> FilterConfig:
     f = section(tree, "filter", SCHEMA["filter"], "filter")
     ukf = section(f, "ukf", SCHEMA["filter.ukf"], "filter.ukf")
     pf = section(f, "pf", SCHEMA["filter.pf"], "filter.pf")
     d = UKFConfig()
     u = UKFConfig(
-        alpha=real(ukf, "alpha", ukf.get("alpha", d.alpha), lo=0.0, hi=10.0),
+        # below ~1e-4 the weights α²(n+κ) − n cancel to 0 in float64 (α = 1e-9: exit 1)
+        alpha=real(ukf, "alpha", ukf.get("alpha", d.alpha), lo=UKF_MIN_ALPHA, lo_open=False,
+                   hi=10.0),
         beta=real(ukf, "beta", ukf.get("beta", d.beta)),
         kappa=real(ukf, "kappa", ukf.get("kappa", d.kappa)),
         points=choice(ukf, "points", ukf.get("points", d.points), UKF_POINTS),

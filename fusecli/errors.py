@@ -80,3 +80,16 @@ class NumericalError(FuseError):
 
     kind = "numerical error"
     exit_code = 3
+
+
+#: termination signals received (SIGTERM/SIGHUP numbers, appended by the CLI's handler). The
+#: handler also raises, but an exception raised while Python runs a finaliser (``__del__``, a
+#: weakref callback) is printed and dropped: outputs check this list before they are committed
+TERMINATION_SIGNALS: list[int] = []
+
+
+def check_not_terminated() -> None:
+    """Raise KeyboardInterrupt when a termination signal arrived (an output must not be
+    committed after it, even if the exception the handler raised was swallowed)."""
+    if TERMINATION_SIGNALS:
+        raise KeyboardInterrupt(TERMINATION_SIGNALS[-1])

@@ -159,7 +159,7 @@ def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
     minimises the heading RMS; ``heading_only`` scores the attitude by heading alone (planar).
     """
     lo, hi = max(t_ns[0], t_ref_ns[0]), min(t_ns[-1], t_ref_ns[-1])
-    sel = (t_ns >= lo + skip_s * 1e9) & (t_ns <= hi)
+    sel = (t_ns >= lo + skip_s * 1e9) & (t_ns <= hi) & truth_covers(t_ns, t_ref_ns)
     if not sel.any():
         raise InputError("the trajectory and the truth do not overlap in time")
     t = t_ns[sel]
@@ -203,6 +203,23 @@ def score(t_ns: np.ndarray, q: np.ndarray | None, pos: np.ndarray | None,
         out.position_final_m = float(err[-1])
         out.position_max_m = float(err.max())
     return out
+
+
+#: a gap in the truth longer than this many median truth steps is not interpolated across
+TRUTH_GAP_FACTOR = 5.0
+
+
+def truth_covers(t_ns: np.ndarray, t_ref_ns: np.ndarray) -> np.ndarray:
+    """True for the estimates that the truth brackets closely: not inside a truth gap longer
+    than ``TRUTH_GAP_FACTOR`` median truth steps (rows without truth, a dropout), where
+    interpolating the truth would score the estimate against a guess."""
+    if t_ref_ns.size < 3:
+        return np.ones(t_ns.shape, dtype=bool)
+    step = np.diff(t_ref_ns)
+    limit = TRUTH_GAP_FACTOR * float(np.median(step))
+    i = np.clip(np.searchsorted(t_ref_ns, t_ns), 1, t_ref_ns.size - 1)
+    exact = t_ref_ns[np.clip(np.searchsorted(t_ref_ns, t_ns), 0, t_ref_ns.size - 1)] == t_ns
+    return exact | (step[i - 1] <= limit)
 
 
 #: largest |‖q‖ − 1| accepted as a unit quaternion (files print ~6 digits)

@@ -94,6 +94,40 @@ _Loader.add_implicit_resolver(f"{_CORE}float", re.compile(
                               list("-+.0123456789"))
 
 
+#: most YAML nodes (scalars, aliases, mappings, lists) read from the text before building:
+#: composing is pure-Python-slow (a 600 000-node calibration took 55 s before being refused)
+MAX_EVENTS = 100_000
+
+_FastParser = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml's parser when present
+
+
+def _prescan(text: str, source: str) -> None:
+    """Refuse a document with more than ``MAX_EVENTS`` nodes or nested deeper than
+    ``MAX_DEPTH``, by streaming the parser's events (libyaml: ~0.3 s per 100 000) before the
+    slow composition. Syntax errors are left to the loader, which reports them with the line."""
+    depth = count = 0
+    try:
+        for event in yaml.parse(text, Loader=_FastParser):
+            if isinstance(event, yaml.NodeEvent):
+                count += 1
+                if count > MAX_EVENTS:
+                    raise ConfigError(f"the YAML has more than {MAX_EVENTS} values",
+                                      where=f"{source}:{event.start_mark.line + 1}",
+                                      hint="configs, mappings and calibrations are small; "
+                                           "is this the right file?")
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_DEPTH:
+                    raise ConfigError(f"the YAML is nested more than {MAX_DEPTH} levels deep",
+                                      where=f"{source}:{event.start_mark.line + 1}",
+                                      hint="fuse documents are a few levels deep; check the "
+                                           "file")
+            elif isinstance(event, yaml.CollectionEndEvent):
+                depth -= 1
+    except yaml.YAMLError:
+        return
+
+
 class _Builder:
     """Builds YDict/YList trees from composed nodes, counting nodes so that aliases cannot
     expand without bound and recursive anchors cannot recurse."""
@@ -178,6 +212,7 @@ def load_yaml_text(text: str, source: str = "<config>") -> Any:
                           hint="configs, mappings and calibrations are small files")
     if "\x00" in text:
         raise ConfigError("binary data (NUL bytes), not YAML text", where=source)
+    _prescan(text, source)
     try:
         loader = _Loader(text, source)
     except yaml.YAMLError as err:  # the reader refuses control characters up front
@@ -250,6 +285,10 @@ def _utf16(data: bytes) -> str | None:
 
 def load_yaml(path: str | Path) -> Any:
     """Read and parse a YAML file; a missing, unreadable, binary or huge file is a ConfigError."""
+    if str(path) == "-":
+        raise ConfigError("'-' (standard input) is not read for this file", where="-",
+                          hint="save the YAML to a file and pass its path (stdin can carry "
+                               "the config of `fuse run`, a calibration (-c -) or a log)")
     p = Path(path)
     try:
         with p.open("rb") as fh:

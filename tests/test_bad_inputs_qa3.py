@@ -347,3 +347,254 @@ def test_fuzzed_attitude_runs_exit_0_or_2_and_write_all_or_nothing(tmp_path_fact
         assert files == set(), files  # a refused run writes nothing
     else:
         assert {"report.json", "manifest.json"} <= files
+
+
+# --------------------------------------------------------------------------- sweep 3 findings
+# exit 1 (internal error) for user errors: absurd parameters overflowing or dividing by zero
+
+EXIT1 = [
+    # (config text, log, overrides, message)
+    ("model: {name: attitude, params: {gyro_noise: 1e300}}\nsensors: {gyr: {role: input}, "
+     "acc: {}}\n", "phone", [], r"c\.yaml:1 \(model\.params\.gyro_noise\).*beyond any physical"),
+    ("model: {name: attitude}\nsensors: {gyr: {role: input}, acc: {std: 1e300}}\n", "phone", [],
+     r"sensors\.acc\.std = 1e\+300 is beyond"),
+    ("model: {name: kinematic, params: {dim: 2, order: 2}}\nsensors: {gnss: {model: "
+     "gnss_position, std: 1, params: {dim: 2}}}\nfilter: {type: ukf, ukf: {alpha: 1e-9}}\n",
+     "target", [], r"filter\.ukf\.alpha\): 'alpha' must be ≥ 0\.0001"),
+    ("model: {name: kinematic, params: {dim: 2, order: 2}}\nsensors: {gnss: {model: "
+     "gnss_position, std: 1, params: {dim: 2}}}\nfilter: {type: ukf, ukf: {kappa: -4}}\n",
+     "target", [], r"kappa = -4 give the sigma points no spread.*4 error states"),
+]
+
+
+def _target(tmp: Path) -> str:
+    rows = (REPO / "sample_logs" / "target.csv").read_text().splitlines()[:60]
+    return _write(tmp, "target.csv", "\n".join(rows) + "\n")
+
+
+@pytest.mark.parametrize(("text", "log", "extra", "match"), EXIT1,
+                         ids=["gyro_noise 1e300", "acc std 1e300", "ukf alpha 1e-9",
+                              "ukf kappa -n"])
+def test_absurd_parameters_exit_2_not_1(text, log, extra, match, tmp_path):
+    cfg = _write(tmp_path, "c.yaml", text)
+    data = _phone(tmp_path) if log == "phone" else _target(tmp_path)
+    r = run_cli(["run", cfg, data, "-o", str(tmp_path / "o"), "-q", "--no-rerun", *extra])
+    assert r.code == 2, r.err
+    assert re.search(match, r.err.strip().splitlines()[-1]), r.err
+    assert not (tmp_path / "o").exists()
+
+
+# silent wrong results: a sensor reading another sensor's stream, a unit off by g, a time
+# column that lost its precision, latitudes that are not degrees, the time column as a value
+
+def _log_scaled(tmp, cols, factor):
+    rows = []
+    for r in PHONE_ROWS[1:]:
+        c = r.split(",")
+        for i in cols:
+            if c[i]:
+                c[i] = repr(float(c[i]) * factor)
+        rows.append(",".join(c))
+    return _write(tmp, "scaled.csv", "\n".join([HEADER, *rows]) + "\n")
+
+
+def _float32_time(tmp):
+    rows = [f"{1.7e9 + float(r.split(',')[0]):.7g}," + r.split(",", 1)[1] for r in PHONE_ROWS[1:]]
+    return _write(tmp, "f32.csv", "\n".join([HEADER, *rows]) + "\n")
+
+
+SILENT = [
+    ("acc reads the gyro", lambda tmp: (["--set", "sensors.acc.stream=gyr"], _phone(tmp)),
+     r"sensor 'acc' reads stream 'gyr', whose unit is 'rad/s', not 'm/s\^2'"),
+    ("mag reads the accelerometer", lambda tmp: (["--set", "sensors.mag.stream=acc"],
+                                                 _phone(tmp)),
+     r"sensor 'mag' reads stream 'acc'.*'m/s\^2', not 'uT'"),
+    ("acc in g", lambda tmp: ([], _log_scaled(tmp, [1, 2, 3], 1 / 9.81)),
+     r"median norm is (1|0.999) m/s², far from gravity.*looks like g.*unit: g"),
+    ("acc in mg", lambda tmp: ([], _log_scaled(tmp, [1, 2, 3], 1000 / 9.81)),
+     r"looks like mg"),
+    ("float32 time", lambda tmp: ([], _float32_time(tmp)),
+     r"only 1 distinct stamps in 300 rows.*significant digits"),
+]
+
+
+@pytest.mark.parametrize(("name", "make", "match"), SILENT, ids=[c[0] for c in SILENT])
+def test_silent_wrong_results_are_refused(name, make, match, tmp_path):
+    extra, log = make(tmp_path)
+    r = run_cli(["run", AHRS, log, "-o", str(tmp_path / "o"), "-q", "--no-rerun", *extra])
+    assert r.code == 2, (name, r.err)
+    assert re.search(match, r.err.strip().splitlines()[-1]), r.err
+    assert not (tmp_path / "o").exists()
+
+
+def test_gyro_in_deg_per_s_warns(tmp_path):
+    r = run_cli(["run", AHRS, _log_scaled(tmp_path, [4, 5, 6], 57.2958), "-o",
+                 str(tmp_path / "o"), "-q", "--no-rerun"])
+    assert r.code == 0 and "looks like deg/s (set unit: deg/s)" in r.err, r.err
+
+
+READER_REFUSED = [
+    ("latitude beyond 90", "t,gnss_lat,gnss_lon\n0,58,15\n1,95,15\n2,58,15\n", None,
+     r"x\.csv:3: stream 'gnss': lat 95° in column 'gnss_lat' is outside ±90°"),
+    ("longitude beyond 360", "t,gnss_lat,gnss_lon\n0,58,15\n1,58,1500\n", None,
+     r"lon 1500° .* outside ±360°"),
+    ("time column as a value", "t,ax,ay\n0,1,2\n0.01,1,2\n",
+     "acc: {columns: [t, ax, ay]}", r"reads the time column 't' as a value"),
+    ("wheels as a list", "t,w1,w2\n0,1,2\n0.01,1,2\n", "wheels: {columns: [w1, w2]}",
+     r"'wheels' needs each column's wheel name.*\{rl: w1, rr: w2\}"),
+    ("mapping from stdin", "t,ax\n0,1\n", "-", r"'-' \(standard input\) is not read"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "streams", "match"), READER_REFUSED,
+                         ids=[c[0] for c in READER_REFUSED])
+def test_reader_refuses(name, text, streams, match, tmp_path):
+    log = _write(tmp_path, "x.csv", text)
+    args = ["inspect", log]
+    if streams == "-":
+        args += ["-i", "-"]
+    elif streams:
+        args += ["-i", _mapping(tmp_path, streams)]
+    r = run_cli(args)
+    assert r.code == 2, (name, r.err)
+    assert re.search(match, r.err.strip().splitlines()[-1]), r.err
+
+
+def _rows(sep: str, eol: str = "\n") -> str:
+    lines = [HEADER, *[r.replace(",,,", ",nan,nan,nan") for r in PHONE_ROWS[1:]]]
+    return eol.join(ln.replace(",", sep) for ln in lines) + eol
+
+
+LAYOUTS = [
+    ("aligned with runs of blanks", _rows("   ")),
+    ("leading blanks", "".join("  " + ln + "\n" for ln in _rows(" ").splitlines())),
+    ("classic Mac line ends (CR)", _rows(",", "\r")),
+    ("header wider than 64 KiB", "\n".join(
+        [HEADER + "".join(f",extra_{i}" for i in range(9000)),
+         *[r + ",0" * 9000 for r in PHONE_ROWS[1:40]]]) + "\n"),
+]
+
+
+@pytest.mark.parametrize(("name", "text"), LAYOUTS, ids=[c[0] for c in LAYOUTS])
+def test_awkward_layouts_are_read_whole(name, text, tmp_path):
+    r = run_cli(["inspect", _write(tmp_path, "x.csv", text), "--json"])
+    assert r.code == 0, (name, r.err)
+    streams = json.loads(r.out)["streams"]
+    n_acc = sum(1 for row in PHONE_ROWS[1:40 if "64 KiB" in name else None]
+                if row.split(",")[1])
+    assert streams["acc"]["samples"] == n_acc, streams["acc"]
+    assert "extra" not in streams or "64 KiB" in name
+
+
+CALIBRATION_REFUSED = [
+    ("unknown section", "fuse_calibration: 1\nbaro: {offset: 1}\n",
+     r"c\.yaml:2 \(baro\): unknown key 'baro' in the calibration file"),
+    ("version as a string", "fuse_calibration: '1'\n",
+     r"must be the number 1, not the string '1'"),
+    ("offset 1e300", "fuse_calibration: 1\ngyr: {offset: [1e300, 0, 0]}\n",
+     r"c\.yaml:2 \(gyr\.offset\): 'offset' holds 1e\+300, beyond any sensor"),
+    ("a folder", None, r"is a folder, not a calibration file"),
+    ("bias track out of order", "fuse_calibration: 1\ngyr:\n  bias_track:\n    t_s: [3, 1, 2]\n"
+     "    offset: [[0, 0, 0], [0, 0, 0], [0, 0, 0]]\n", r"c\.yaml:4 .*t_s must increase"),
+]
+
+
+@pytest.mark.parametrize(("name", "text", "match"), CALIBRATION_REFUSED,
+                         ids=[c[0] for c in CALIBRATION_REFUSED])
+def test_calibration_refused(name, text, match, tmp_path):
+    cal = _write(tmp_path, "c.yaml", text) if text is not None else str(tmp_path)
+    r = run_cli(["run", AHRS, _phone(tmp_path), "-c", cal, "-o", str(tmp_path / "o"), "-q",
+                 "--no-rerun"])
+    assert r.code == 2, r.err
+    assert re.search(match, r.err.strip().splitlines()[-1]), r.err
+
+
+def test_huge_yaml_is_refused_quickly(tmp_path):
+    # 600 000 values: composed in pure Python this took 55 s before being refused
+    n = 100_001
+    text = ("fuse_calibration: 1\ngyr:\n  bias_track:\n    t_s: ["
+            + ",".join(["1"] * n) + "]\n    offset: [" + ",".join(["[0,0,0]"] * n) + "]\n")
+    t0 = time.perf_counter()
+    r = run_cli(["run", AHRS, _phone(tmp_path), "-c", _write(tmp_path, "c.yaml", text), "-o",
+                 str(tmp_path / "o"), "-q"])
+    assert r.code == 2 and "more than 100000 values" in r.err, r.err
+    assert time.perf_counter() - t0 < 8.0
+
+
+def test_evaluate_truth_gaps_tum_with_commas_and_sparse_truth(tmp_path):
+    t = np.arange(200) * 0.01
+    yaw = 0.5 * np.sin(t * 3)
+    q = np.column_stack([np.cos(yaw / 2), 0 * t, 0 * t, np.sin(yaw / 2)])
+    est = _traj(tmp_path / "e" / "trajectory.csv", t, q)
+    qg = q.copy()
+    qg[50:150] = np.nan  # a 1 s dropout of the truth
+    qg[50:150, 0] = np.nan
+    gap = _traj(tmp_path / "gap.csv", t, np.where(np.isnan(qg), np.nan, q))
+    r = run_cli(["evaluate", est, gap, "--json"])
+    assert r.code == 0, r.err
+    assert json.loads(r.out)["attitude_samples"] == 100  # the dropout is not interpolated
+    sparse = _traj(tmp_path / "sparse.csv", t[::50], q[::50])
+    r = run_cli(["evaluate", est, sparse])
+    assert r.code == 0 and "one orientation every 0.5 s" in r.err, r.err
+    tum = tmp_path / "c.tum"
+    tum.write_text("\n".join(f"{a},0,0,0,0,0,{q[i, 3]},{q[i, 0]}" for i, a in enumerate(t)))
+    r = run_cli(["evaluate", str(tum), est, "--json"])  # TUM rows with commas
+    assert r.code == 0, r.err
+    assert json.loads(r.out)["attitude_heading_deg"] < 1e-4
+    csv_named_tum = tmp_path / "t.tum"
+    csv_named_tum.write_text(Path(est).read_text())
+    r = run_cli(["evaluate", str(csv_named_tum), est, "--json"])  # a CSV under a .tum name
+    assert r.code == 0 and json.loads(r.out)["attitude_total_deg"] < 1e-6, r.err
+
+
+@pytest.mark.parametrize("command", ["simulate", "run"])
+def test_a_swallowed_sigterm_still_stops_the_commit(command, tmp_path, monkeypatch):
+    # Python drops an exception a signal handler raises while a finaliser runs; the handler
+    # also records the signal, and no output is committed after it (seen once: a calibrate
+    # that got SIGTERM wrote its file and exited 0)
+    import signal
+
+    from fusecli.errors import TERMINATION_SIGNALS
+
+    if command == "simulate":
+        from fusecli.cli import simulate_cmd
+
+        real = simulate_cmd.write_canonical_csv
+
+        def write(log, fh):
+            TERMINATION_SIGNALS.append(signal.SIGTERM)  # as the handler does, then swallowed
+            real(log, fh)
+
+        monkeypatch.setattr(simulate_cmd, "write_canonical_csv", write)
+        args = ["simulate", "target", "-o", str(tmp_path / "s.csv"), "--duration", "1.5"]
+    else:
+        import fusecli.io.trajectory as trajectory
+
+        real_csv = trajectory.write_trajectory_csv
+
+        def write_csv(*a, **k):
+            TERMINATION_SIGNALS.append(signal.SIGTERM)
+            return real_csv(*a, **k)
+
+        monkeypatch.setattr("fusecli.pipeline.write_trajectory_csv", write_csv)
+        args = ["run", AHRS, _phone(tmp_path), "-o", str(tmp_path / "o"), "-q", "--no-rerun"]
+    r = run_cli(args)
+    assert r.code == 128 + signal.SIGTERM, r.err
+    assert "terminated (SIGTERM)" in r.err
+    left = sorted(p.name for p in tmp_path.rglob("*") if p.is_file() and p.name != "log.csv")
+    assert left == [], left
+    if command == "run":  # the next command in the same process starts afresh
+        r = run_cli(["simulate", "target", "-o", str(tmp_path / "s.csv"), "--duration", "1.5"])
+        assert r.code == 0, r.err
+
+
+def test_evaluate_flags_a_truth_of_another_recording(tmp_path):
+    # a phone trajectory scored against a walk's truth: exit 0 with 127° and no hint before
+    t = np.arange(100) * 0.05
+    est = _traj(tmp_path / "e" / "trajectory.csv", t, np.tile([1.0, 0, 0, 0], (100, 1)))
+    roll = np.pi / 2 + 0.3 * np.sin(t)  # lying on its side, the estimate is level
+    other = np.column_stack([np.cos(roll / 2), np.sin(roll / 2), 0 * t, 0 * t])
+    r = run_cli(["evaluate", est, _traj(tmp_path / "walk.csv", t, other)])
+    assert r.code == 0 and "are the trajectory and the truth of the same recording" in r.err
+    r = run_cli(["evaluate", est, est])
+    assert r.code == 0 and "warning" not in r.err, r.err

@@ -220,8 +220,14 @@ def _loc(d: Any, key: str, fallback: str) -> str:
 MAX_CONDITION = 1e8
 
 
+#: largest magnitude of a calibration number (offsets, scales, radii): beyond any sensor
+#: (an offset of 1e300 made the filter non-finite: exit 3 instead of naming the key)
+MAX_VALUE = 1e6
+
+
 def _vec(d: dict, key: str, where: str, shape: tuple[int, ...], default: Any = None, *,
-         positive: bool = False, nonnegative: bool = False, invertible: bool = False) -> Any:
+         positive: bool = False, nonnegative: bool = False, invertible: bool = False,
+         bounded: bool = True) -> Any:
     if key in d:
         where = _loc(d, key, where)
     if key not in d:
@@ -237,6 +243,10 @@ def _vec(d: dict, key: str, where: str, shape: tuple[int, ...], default: Any = N
     if not np.all(np.isfinite(a)):
         raise ConfigError(f"{key!r} holds non-finite values", where=where,
                           hint="every entry must be a finite number")
+    if bounded and a.size and float(np.abs(a).max()) > MAX_VALUE:
+        raise ConfigError(f"{key!r} holds {float(np.abs(a).max()):.3g}, beyond any sensor "
+                          f"(at most {MAX_VALUE:g})", where=where,
+                          hint="check the unit and the exponent; re-run `fuse calibrate`")
     if positive and not np.all(a > 0):
         raise ConfigError(f"{key!r} must be > 0, got {np.array2string(a, precision=6)}",
                           where=where, hint="a sensitivity or length of 0 or below is "
@@ -262,6 +272,11 @@ def _section(doc: dict, name: str, src: str) -> dict | None:
     return s
 
 
+#: the top-level keys of a calibration document (sections keep extra entries: quality, notes)
+_TOP_KEYS = {"fuse_calibration", "sources", "gyr", "acc", "mag", "wheels", "standstill",
+             "not_calibrated"}
+
+
 def from_dict(doc: Any, src: str = "<calibration>") -> Calibration:
     """Validate a parsed calibration document; errors name the file and the key."""
     if not isinstance(doc, dict) or "fuse_calibration" not in doc:
@@ -271,11 +286,19 @@ def from_dict(doc: Any, src: str = "<calibration>") -> Calibration:
             hint="write one with `fuse calibrate LOG -o calib.yaml`",
         )
     version = doc["fuse_calibration"]
+    if isinstance(version, str) and version.strip() == str(VERSION):
+        raise ConfigError(f"fuse_calibration must be the number {VERSION}, not the string "
+                          f"{version!r}", where=_loc(doc, "fuse_calibration", src),
+                          hint=f"write fuse_calibration: {VERSION} without quotes")
     if isinstance(version, bool) or version != VERSION:
         raise ConfigError(f"unknown calibration format version {version!r} (this fuse reads "
                           f"version {VERSION})", where=_loc(doc, "fuse_calibration", src),
                           hint=f"set fuse_calibration: {VERSION}, or re-write it with "
                                "`fuse calibrate LOG -o calib.yaml`")
+    from fusecli.yamlio import YDict, check_keys
+
+    if isinstance(doc, YDict):
+        check_keys(doc, _TOP_KEYS, "the calibration file")
     c = Calibration(sources=list(doc.get("sources") or []))
     for name in ("gyr", "acc"):
         s = _section(doc, name, src)
@@ -297,13 +320,17 @@ def from_dict(doc: Any, src: str = "<calibration>") -> Calibration:
             bt = s["bias_track"]
             if not isinstance(bt, dict):
                 raise ConfigError("'bias_track' must be a mapping", where=f"{w}.bias_track")
-            ic.bias_track_t_s = _vec(bt, "t_s", f"{w}.bias_track.t_s", ())
+            ic.bias_track_t_s = _vec(bt, "t_s", f"{w}.bias_track.t_s", (), bounded=False)
             ic.bias_track = _vec(bt, "offset", f"{w}.bias_track.offset", ()).reshape(-1, 3)
             if len(ic.bias_track) != len(np.atleast_1d(ic.bias_track_t_s)):
                 raise ConfigError(
                     "bias_track t_s and offset lengths differ", where=f"{w}.bias_track"
                 )
             ic.bias_track_t_s = np.atleast_1d(ic.bias_track_t_s)
+            if np.any(np.diff(ic.bias_track_t_s) <= 0):
+                raise ConfigError("bias_track t_s must increase (one offset per time, in "
+                                  "order)", where=_loc(bt, "t_s", f"{w}.bias_track.t_s"),
+                                  hint="sort the entries by time; re-run `fuse calibrate`")
         setattr(c, name, ic)
     s = _section(doc, "mag", src)
     if s is not None:
@@ -377,6 +404,9 @@ def load_calibration(source: str | Path | TextIO) -> Calibration:
         doc = load_yaml_text(text, src)
     else:
         p = Path(source)
+        if p.is_dir():
+            raise ConfigError("is a folder, not a calibration file", where=str(p),
+                              hint="pass the calib.yaml written by `fuse calibrate`")
         if not p.is_file():
             raise ConfigError("calibration file not found", where=str(p))
         src = str(p)

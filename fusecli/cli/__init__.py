@@ -95,6 +95,9 @@ class Terminated(KeyboardInterrupt):
 
 
 def _terminate(signum: int, _frame: object) -> None:
+    from fusecli.errors import TERMINATION_SIGNALS
+
+    TERMINATION_SIGNALS.append(signum)
     raise Terminated(signum)
 
 
@@ -157,6 +160,9 @@ def main(argv: list[str] | None = None) -> None:
         warnings.filterwarnings("ignore", category=RuntimeWarning)
     if sys.stdin is None:
         sys.stdin = _ClosedStdin()  # type: ignore[assignment]
+    from fusecli.errors import TERMINATION_SIGNALS
+
+    TERMINATION_SIGNALS.clear()
     old_handlers = install_signal_handlers()
     try:
         _main(argv)
@@ -176,6 +182,10 @@ def _main(argv: list[str] | None) -> None:
     except click.exceptions.Abort as err:
         if isinstance(err.__cause__, Terminated):  # click wraps KeyboardInterrupt in Abort
             _terminated(err.__cause__)
+        from fusecli.errors import TERMINATION_SIGNALS
+
+        if TERMINATION_SIGNALS:  # an output's check after a swallowed Terminated
+            _terminated(Terminated(TERMINATION_SIGNALS[-1]))
         click.echo("fuse: aborted", err=True)
         sys.exit(130)
     except click.ClickException as err:
@@ -186,6 +196,10 @@ def _main(argv: list[str] | None) -> None:
     except BrokenPipeError:
         _quiet_broken_pipe()
     except KeyboardInterrupt:
+        from fusecli.errors import TERMINATION_SIGNALS
+
+        if TERMINATION_SIGNALS:  # raised by an output's check after a swallowed Terminated
+            _terminated(Terminated(TERMINATION_SIGNALS[-1]))
         click.echo("fuse: interrupted", err=True)
         sys.exit(130)
     except OSError as err:

@@ -50,8 +50,15 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
         if p.suffix.lower() in (".tum", ".txt"):
             from fusecli.io.trajectory import read_tum
 
-            t, pos, q = read_tum(p)
-            return t, q, pos, {}
+            first = _first_data_line(head)
+            if "," not in first:
+                t, pos, q = read_tum(p)
+                return t, q, pos, {}
+            if _all_numbers(first.split(",")) and len(first.split(",")) == 8:
+                # TUM rows written with commas: the same columns
+                t, pos, q = read_tum(io.BytesIO(p.read_bytes().replace(b",", b" ")))  # type: ignore[arg-type]
+                return t, q, pos, {}
+            # a CSV (header t,…) under a .tum/.txt name: read it as what it is
         table = read_table(p, str(p), int_columns=("t_ns",))
         source = str(p)
     cols = table.columns
@@ -105,6 +112,22 @@ def to_other_frame(q: np.ndarray | None, pos: np.ndarray | None
 
     return (None if q is None else rotate_world(NED_ENU, q),
             None if pos is None else pos @ NED_ENU.T)
+
+
+def _first_data_line(data: bytes) -> str:
+    """The first line that is neither blank nor a # comment."""
+    for line in data[:65536].decode("utf-8", errors="replace").splitlines():
+        if line.strip() and not line.lstrip().startswith("#"):
+            return line
+    return ""
+
+
+def _all_numbers(cells: list[str]) -> bool:
+    try:
+        [float(c) for c in cells]
+    except ValueError:
+        return False
+    return True
 
 
 def _looks_like_tum(data: bytes) -> bool:
@@ -291,6 +314,14 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
         tr_p, pr = tr[keep], pr[keep]
     covered = min(overlap_check(t, ref, skip, src_r) for ref, on in ((tr_q, qr), (tr_p, pr))
                   if on is not None)
+    for ref, on, what in ((tr_q, qr, "orientation"), (tr_p, pr, "position")):
+        if on is not None and ref.size > 2 and t.size > 2:
+            step_ref, step = float(np.median(np.diff(ref))), float(np.median(np.diff(t)))
+            if step_ref > 5 * step and step_ref > 5e7:
+                click.echo(f"fuse: warning: the truth has one {what} every {step_ref * 1e-9:.3g}"
+                           f" s, the trajectory one every {step * 1e-9:.3g} s: the truth is "
+                           "interpolated in between, so the errors include its interpolation "
+                           "error", err=True)
     if covered < 0.5:
         click.echo(f"fuse: warning: the truth covers only {covered:.0%} of the trajectory's "
                    "time span; only that part is scored", err=True)
@@ -299,6 +330,10 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
                      align_heading=align_heading, heading_only=heading_only)
     out = s.as_dict()
     out["over"] = "moving samples" if moving is not None else "all samples"
+    if s.attitude_inclination_deg is not None and 60.0 < s.attitude_inclination_deg <= 120.0:
+        click.echo(f"fuse: warning: inclination RMS {s.attitude_inclination_deg:.1f}°: no "
+                   "working filter tilts that far from its truth — are the trajectory and the "
+                   "truth of the same recording, in the same frame and convention?", err=True)
     if s.attitude_inclination_deg is not None and s.attitude_inclination_deg > 120.0:
         said = (f"the trajectory declares {est_frame or 'no frame'}, the truth "
                 f"{ref_frame_said or 'no frame (ENU assumed)'}")

@@ -157,6 +157,7 @@ def attitude_params(cfg: Config, log: SensorLog) -> AttitudeParams:
     gyr = cfg.sensors["gyr"]
     if gyr.noise is not None:
         values["gyro_noise"] = float(gyr.noise)
+    _bounded(values, cfg)
     try:
         return AttitudeParams(**values)
     except (TypeError, ValueError) as err:
@@ -166,6 +167,32 @@ def attitude_params(cfg: Config, log: SensorLog) -> AttitudeParams:
         key = m.group(1) if m else None
         where = cfg.model.param_where.get(key, cfg.model_where) if key else cfg.model_where
         raise ConfigError(f"invalid attitude parameters: {err}", where=where) from None
+
+
+#: largest magnitude of an attitude parameter: beyond any physical noise, std or time constant
+#: (and their squares stay finite in float64)
+MAX_PARAM = 1e9
+
+#: which config key sets each AttitudeParams field taken from the sensors section
+_FROM_SENSOR = {"acc_noise": ("acc", "std"), "mag_noise": ("mag", "std"),
+                "gyro_noise": ("gyr", "noise"), "acc_max_reject_s": ("acc", "gate_timeout"),
+                "mag_max_reject_s": ("mag", "gate_timeout")}
+
+
+def _bounded(values: dict[str, Any], cfg: Config) -> None:
+    """Refuse a parameter of absurd magnitude (1e300 overflows when squared: was exit 1)."""
+    for key, value in values.items():
+        if isinstance(value, int | float) and not isinstance(value, bool) \
+                and abs(value) > MAX_PARAM:
+            sensor, field = _FROM_SENSOR.get(key, ("", ""))
+            if getattr(cfg.sensors.get(sensor), field, None) is not None:
+                where, shown = cfg.sensors[sensor].at(field), f"sensors.{sensor}.{field}"
+            else:
+                where = cfg.model.param_where.get(key, cfg.model_where)
+                shown = f"model.params.{key}"
+            raise ConfigError(f"{shown} = {value:g} is beyond any physical value (at most "
+                              f"{MAX_PARAM:g})", where=where,
+                              hint="check the unit and the exponent")
 
 
 def quaternion_std(q: np.ndarray, att_std: np.ndarray) -> np.ndarray:
@@ -193,11 +220,22 @@ def output_indices(t_ns: np.ndarray, rate: float | None) -> np.ndarray | slice:
     return np.flatnonzero(np.concatenate(([True], np.diff(tick) > 0)))
 
 
+_SI_UNIT = {"gyr": "rad/s", "acc": "m/s^2", "mag": "uT"}
+
+
 def _three_axis(log: SensorLog, stream: str, sensor: str) -> Any:
     """The log's stream for a 3-axis sensor; an InputError naming what it has otherwise."""
     from fusecli.errors import InputError
 
     s = log[stream]
+    unit = _SI_UNIT[sensor]
+    if s.unit != unit:
+        kind = {"m/s^2": "an accelerometer", "rad/s": "a gyroscope", "uT": "a magnetometer"}
+        raise InputError(
+            f"sensor {sensor!r} reads stream {stream!r}, whose unit is {s.unit!r}, not {unit!r}"
+            f" ({kind[unit]}'s)", where=", ".join(log.sources) or None,
+            hint=f"set sensors.{sensor}.stream to the log's {sensor} stream (streams: "
+                 f"{', '.join(n for n, _ in log.items())})")
     if tuple(s.components) == ("x", "y", "z"):
         return s
     others = [n for n, _ in log.items() if n != stream]
@@ -211,12 +249,40 @@ def _three_axis(log: SensorLog, stream: str, sensor: str) -> Any:
                     f"input.streams.{stream}.columns: [X, Y, Z])")
 
 
+#: median accelerometer norm [m/s²] the attitude filter accepts: gravity is its reference, so
+#: a log in g (≈ 1) or mg (≈ 1000) is a unit error (mg made the filter diverge: exit 3)
+ACC_NORM_RANGE = (2.0, 50.0)
+
+
+def _plausible(gyr: Any, acc: Any, mag: Any, where: str | None) -> list[str]:
+    """Refuse an accelerometer far from gravity; warnings for other likely unit mistakes
+    (the checks of ``fuse inspect``)."""
+    from fusecli.errors import InputError
+    from fusecli.inspect import unit_flags
+
+    norm = np.linalg.norm(acc.values, axis=1) if len(acc) else np.zeros(1)
+    med = float(np.median(norm))
+    if not ACC_NORM_RANGE[0] < med < ACC_NORM_RANGE[1]:
+        flags = unit_flags("acc", acc)
+        raise InputError(
+            f"the accelerometer's median norm is {med:.3g} m/s², far from gravity (9.81): "
+            + (flags[0] if flags else "not m/s²"),
+            where=where,
+            hint="give the unit: a header suffix (acc_x [g]) or unit: g|mg in the mapping")
+    out = []
+    for name, stream in (("gyr", gyr), ("acc", acc), ("mag", mag)):
+        if stream is not None:
+            out.extend(unit_flags(name, stream))
+    return out
+
+
 def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     """Run the attitude EKF (and smoother) on a calibrated log; return a RunResult."""
     p = attitude_params(cfg, log)
     gyr = _three_axis(log, cfg.sensors["gyr"].stream, "gyr")
     acc = _three_axis(log, cfg.sensors["acc"].stream, "acc")
     mag = _three_axis(log, cfg.sensors["mag"].stream, "mag") if p.use_mag else None
+    unit_warnings = _plausible(gyr, acc, mag, ", ".join(log.sources) or None)
     smooth = cfg.filter.smoother == "rts"
     res = run_attitude(gyr.t_ns, gyr.values, acc.t_ns, acc.values,
                        None if mag is None else mag.t_ns, None if mag is None else mag.values,
@@ -246,6 +312,7 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
         extra={"std_tilt_x": att_std[:, 0], "std_tilt_y": att_std[:, 1],
                "std_heading": att_std[:, 2]},
     )
+    result.warnings.extend(unit_warnings)
     result.report["attitude_params"] = dataclasses.asdict(p)
     ev = res.events
     result.report["attitude_events"] = {

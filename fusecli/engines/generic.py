@@ -86,6 +86,20 @@ def _motion(cfg: Config) -> MotionModel:
     return model
 
 
+def _check_sigma_spread(cfg: Config, n: int, quaternion: bool) -> None:
+    """Refuse UKF α, κ whose sigma-point scale α²(n+κ) is ≤ 0 or cancels in float64 (the
+    weights divide by it: κ = −n gave a ZeroDivisionError, exit 1)."""
+    ukf = cfg.filter.ukf
+    if cfg.filter.type != "ukf" or ukf.points == "cubature":
+        return
+    for dim in sorted({n - 1, n} if quaternion else {n}):  # error states: n − 1 with a quaternion
+        if not ukf.alpha ** 2 * (dim + ukf.kappa) > 1e-8 * dim:
+            raise ConfigError(
+                f"filter.ukf: alpha = {ukf.alpha:g}, kappa = {ukf.kappa:g} give the sigma points "
+                f"no spread for this model's {dim} error states (alpha²·(n + kappa) must be > 0)",
+                where=cfg.filter.at("ukf.kappa"), hint=f"use kappa > {-dim} (e.g. 0 or 3 − n)")
+
+
 def _gnss_to_enu(stream: Stream, report: dict[str, Any], sc: SensorConfig) -> Stream:
     """A lat/lon[/alt] stream as local ENU metres (x y [z]) about the sensor's reference
     (``params: {ref_lat_deg, ref_lon_deg[, ref_alt]}``) or else its first fix."""
@@ -325,6 +339,7 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     result_warnings = ground.check_mounting(axis_uses, log.streams)
     ukf = cfg.filter.ukf
     pf = cfg.filter.pf
+    _check_sigma_spread(cfg, len(motion.state_names), "qw" in motion.state_names)
     spec = FilterSpec(
         type=cfg.filter.type,
         ukf=UKFParams(alpha=ukf.alpha, beta=ukf.beta, kappa=ukf.kappa,

@@ -279,6 +279,8 @@ def _missing_time_column(header: list[str]) -> str | None:
     from fusecli.io.units import split_unit_suffix
 
     bases = [split_unit_suffix(n)[0] for n in header]
+    if len(bases) == 1 and bases[0] in ("t", "t_ns"):
+        return f"the file has only a time column ({header[0]!r}) and no sensor columns"
     if not any(b.startswith(_SENSOR_PREFIXES) or b == "speed" for b in bases):
         return None
     for name, base in zip(header, bases, strict=True):

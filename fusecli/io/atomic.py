@@ -17,7 +17,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-from fusecli.errors import OutputError
+from fusecli.errors import OutputError, check_not_terminated
 from fusecli.io.outputs import output_errors
 
 
@@ -80,6 +80,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         with output_errors(target):
             yield tmp_path
+            check_not_terminated()
             os.replace(tmp_path, target)
     except BaseException:
         with contextlib.suppress(OSError):

@@ -281,6 +281,11 @@ def read_mapped_csv(data: bytes | Path, source: str, entry: YDict, defaults: YDi
         node = require_mapping(spec, f"stream {name!r}", streams, name)
         check_keys(node, _STREAM_KEYS, f"streams.{name}")
         comps, cols = _stream_columns(str(name), node, header)
+        if time_col in cols:
+            raise ConfigError(f"stream {name!r} reads the time column {time_col!r} as a value",
+                              where=where(node, "columns"),
+                              hint="name the stream's own columns; the time column is "
+                                   "input.time.column")
         specs.append((str(name), node, comps, cols))
         needed.extend(c for c in cols if c not in needed)
     try:
@@ -344,6 +349,10 @@ def _stream_columns(name: str, node: YDict, header: int | None) -> tuple[list[st
                                              f"z: {name}_z}}")
     elif isinstance(cols, list):
         names = [_column_name(v, header, at) for v in cols]
+        if name == "wheels" and len(names) > 1:
+            raise ConfigError("stream 'wheels' needs each column's wheel name, not a list",
+                              where=at, hint="e.g. columns: {rl: " + names[0] + ", rr: "
+                                             + names[1] + "} (fl, fr, rl, rr)")
         default = STREAM_DEFAULTS.get(name, (None, None))[1]
         if name in _VECTOR_KINDS and len(names) != 3:
             raise ConfigError(
@@ -513,6 +522,16 @@ def _time_ns(table: Table, col: str, factor_ns: float, source: str, *, fix: str,
             f"time column {col!r} holds values up to {peak:.4g}; read as {unit} that is "
             f"{seconds / 3.156e7:.3g} years: the stamps look like {guess}",
             where=source, hint=fix.replace("UNIT", guess))
+    if t.size >= 20:
+        distinct = np.unique(t).size
+        if distinct < 0.1 * t.size:
+            digits = (f" (values like {peak:.10g} need about {len(str(int(peak))) + 4} "
+                      "significant digits for millisecond steps)" if peak >= 1e5 else "")
+            raise InputError(
+                f"time column {col!r} has only {distinct} distinct stamps in {t.size} rows"
+                + digits, where=source,
+                hint="write the stamps with full precision (or integer nanoseconds in a "
+                     "column 't_ns'); every row needs its own time")
     if t.dtype.kind == "f":
         t_ns = np.round(t * factor_ns).astype(np.int64)
     else:
@@ -566,6 +585,8 @@ def _add_stream(log: SensorLog, table: Table, t_ns: np.ndarray, name: str, comps
     else:
         v = np.column_stack([table.columns[c] for c in cols])
         t = t_ns
+    if unit == "deg":
+        _check_lat_lon(table, name, comps, cols, factors)
     if (factors != 1.0).any():
         v *= factors
     if axes is not None:
@@ -576,6 +597,29 @@ def _add_stream(log: SensorLog, table: Table, t_ns: np.ndarray, name: str, comps
     log.add(name, make_stream(name, t, v, comps, unit, frame=frame, source=table.source,
                               warnings=log.warnings), source=table.source)
     _release(table, cols)
+
+
+_LAT_LON_RANGE = {"lat": 90.0, "lon": 360.0}
+
+
+def _check_lat_lon(table: Table, name: str, comps: list[str], cols: list[str],
+                   factors: np.ndarray) -> None:
+    """Refuse latitudes beyond ±90° and longitudes beyond ±360° (not degrees, or another
+    column): they would place the track nowhere on Earth without an error."""
+    for j, comp in enumerate(comps):
+        limit = _LAT_LON_RANGE.get(comp)
+        if limit is None or cols[j] not in table.columns:
+            continue
+        with np.errstate(invalid="ignore"):
+            bad = np.abs(table.columns[cols[j]] * factors[j]) > limit
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise InputError(
+                f"stream {name!r}: {comp} {table.columns[cols[j]][row] * factors[j]:g}° in "
+                f"column {cols[j]!r} is outside ±{limit:g}°",
+                where=f"{table.source}:{table.first_data_line + row}",
+                hint="latitude/longitude in degrees; local x/y metres go in gnss_x/gnss_y "
+                     "columns (or unit: m in a mapping)")
 
 
 def _release(table: Table, cols: list[str]) -> None:

@@ -178,6 +178,9 @@ class Staging:
         return doc
 
     def _commit(self) -> None:
+        from fusecli.errors import check_not_terminated
+
+        check_not_terminated()  # a SIGTERM whose exception a finaliser swallowed
         out = self.outdir
         with _locked(out):
             stale = [n for n in previous_files(out) if n not in self._staged]

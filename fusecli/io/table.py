@@ -126,14 +126,26 @@ def read_table(
     head = strip_bom(head)  # pyarrow skips a UTF-8 BOM itself; the header parse must too
     if is_blank(head) and (size <= HEAD_BYTES or is_blank(_full(data))):
         raise InputError("the file is empty", where=source, hint="record some data first")
+    if b"\n" not in head and b"\r" in head:  # classic Mac line ends (CR only)
+        data = _full(data).replace(b"\r", b"\n")
+        head, size = data[:HEAD_BYTES], len(data)
+    head = _wide_head(data, head, size, skip_rows + (header or 0) + 3)
     lines_skipped, offset = _leading_lines(head, comment, skip_rows, source)
     head = head[offset:]
     delim = delimiter if delimiter is not None else sniff_delimiter(head)
+    if delim == " " and re.search(rb"(?m)  |^ | $", head):
+        # columns aligned with runs of blanks: one blank between cells, none at the ends
+        data = re.sub(rb"(?m)^ +| +(?=\r?$)", b"", re.sub(rb" {2,}", b" ", _full(data)))
+        head = _wide_head(data, data[:HEAD_BYTES], len(data),
+                          skip_rows + (header or 0) + 3)
+        lines_skipped, offset = _leading_lines(head, comment, skip_rows, source)
+        head = head[offset:]
     parse_opts = pacsv.ParseOptions(delimiter=delim, ignore_empty_lines=True)
     names = _header_names(head, delim, header)
     decimal = "," if delim != "," and _decimal_comma(head, delim, header) else "."
     wanted = include if include is not None else names
-    missing_cols = [c for c in wanted if c not in names]
+    have, want = set(names), set(wanted)  # sets: a table may have thousands of columns
+    missing_cols = [c for c in wanted if c not in have]
     if missing_cols:
         raise InputError(
             f"column {missing_cols[0]!r} not found",
@@ -151,10 +163,10 @@ def read_table(
         block_size=1 << 24,
     )
     types = {pa_name: (pa.int64() if name in int_columns else pa.float64())
-             for pa_name, name in rename.items() if name in wanted}
+             for pa_name, name in rename.items() if name in want}
     convert_opts = pacsv.ConvertOptions(
         column_types=types,
-        include_columns=[p for p, n in rename.items() if n in wanted],
+        include_columns=[p for p, n in rename.items() if n in want],
         null_values=_NULLS,
         strings_can_be_null=True,
         quoted_strings_can_be_null=True,
@@ -178,13 +190,31 @@ def read_table(
         col = table.column(pa_name)
         name = rename[pa_name]
         columns[name], missing[name] = _values(col, 0 if name in int_columns else np.nan)
-    return Table(source, [n for n in names if n in wanted], columns, missing,
+    return Table(source, [n for n in names if n in want], columns, missing,
                  first_data_line, delim)
+
+
+#: longest header line read (a table with more columns than fit is refused)
+MAX_HEAD_BYTES = 1 << 26
+
+
+def _wide_head(data: bytes | Path, head: bytes, size: int, lines: int) -> bytes:
+    """``head`` extended until it holds ``lines`` line ends (a header wider than 64 KiB) or
+    the whole file, at most ``MAX_HEAD_BYTES``."""
+    n = len(head)
+    while head.count(b"\n") < lines and n < size and n < MAX_HEAD_BYTES:
+        n = min(2 * n, MAX_HEAD_BYTES)
+        head = strip_bom(read_head(data, n) if isinstance(data, Path) else data[:n])
+    return head
 
 
 def peek_names(data: bytes | Path, source: str, *, comment: str | None = "#") -> list[str]:
     """The header names of a table (first non-comment line), as ``read_table`` will see them."""
     head = strip_bom(read_head(data, HEAD_BYTES) if isinstance(data, Path) else data[:HEAD_BYTES])
+    if b"\n" not in head and b"\r" in head:
+        head = head.replace(b"\r", b"\n")
+    size = data.stat().st_size if isinstance(data, Path) else len(data)
+    head = _wide_head(data, head, size, 3)
     if is_blank(head):
         return []
     _, offset = _leading_lines(head, comment, 0, source)
@@ -300,7 +330,7 @@ def _split(text: str, delim: str) -> list[str]:
 
 def _header_names(data: bytes, delim: str, header: int | None) -> list[str]:
     """Column names from the header line (or "0".."k-1" for a header-less file)."""
-    lines = data[:HEAD_BYTES].split(b"\n", (header or 0) + 2)
+    lines = data.split(b"\n", (header or 0) + 2)
     idx = header or 0
     if idx >= len(lines):
         raise InputError(f"no header line {idx + 1}", where=None)
