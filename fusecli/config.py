@@ -853,9 +853,15 @@ def _filter(tree: YDict) -> FilterConfig:
     wheres = {"": where(tree, "filter"), **key_wheres(f)}
     wheres.update({f"ukf.{k}": w for k, w in key_wheres(ukf).items()})
     wheres.update({f"pf.{k}": w for k, w in key_wheres(pf).items()})
+    ftype = choice(f, "type", f.get("type", "ekf"), FILTER_TYPES)
+    smoother = choice(f, "smoother", "none" if smoother is False else smoother, SMOOTHERS)
+    if smoother == "rts" and ftype == "pf":
+        raise ConfigError("the RTS smoother needs an ekf or ukf filter, not pf",
+                          where=wheres.get("smoother", wheres[""]),
+                          hint="use filter.type: ekf or ukf, or filter.smoother: none")
     return FilterConfig(
-        type=choice(f, "type", f.get("type", "ekf"), FILTER_TYPES),
-        smoother=choice(f, "smoother", "none" if smoother is False else smoother, SMOOTHERS),
+        type=ftype,
+        smoother=smoother,
         max_dt=real(f, "max_dt", f.get("max_dt", 1.0), lo=0.0),
         attitude=choice(f, "attitude", f.get("attitude", "multiplicative"), ATTITUDE_FORMS),
         gate=gate(f, "gate", f.get("gate")),

@@ -598,3 +598,22 @@ def test_evaluate_flags_a_truth_of_another_recording(tmp_path):
     assert r.code == 0 and "are the trajectory and the truth of the same recording" in r.err
     r = run_cli(["evaluate", est, est])
     assert r.code == 0 and "warning" not in r.err, r.err
+
+
+def test_pf_with_rts_names_the_line(tmp_path):
+    cfg = _write(tmp_path, "c.yaml", "model: {name: kinematic, params: {dim: 2, order: 2}}\n"
+                 "sensors: {gnss: {model: gnss_position, std: 1, params: {dim: 2}}}\n"
+                 "filter:\n  type: pf\n  smoother: rts\n")
+    r = run_cli(["run", cfg, "--print-config"])
+    assert r.code == 2 and re.search(r"c\.yaml:5 \(filter\.smoother\): the RTS smoother needs "
+                                     r"an ekf or ukf filter, not pf", r.err), r.err
+
+
+def test_sfapp_log_with_comment_lines_is_read(tmp_path):
+    lines = [f"{1000 + 10 * i} ACC 0.1 0.2 9.8\n{1000 + 10 * i} GYR 0.01 0.02 0.03"
+             for i in range(30)]
+    log = _write(tmp_path, "s.txt", "# exported by hand\n% another note\n" + "\n".join(lines))
+    r = run_cli(["inspect", log, "--json"])
+    assert r.code == 0, r.err
+    streams = json.loads(r.out)["streams"]
+    assert streams["acc"]["samples"] == 30 and streams["gyr"]["samples"] == 30

@@ -29,9 +29,13 @@ KNOWN_TAGS: dict[str, tuple[str, tuple[str, ...], str, str]] = {
 _LINE = re.compile(rb"^\s*[-+]?\d+(\.\d*)?([eE][-+]?\d+)?[ \t]+[A-Za-z][A-Za-z0-9_]*([ \t]|$)")
 
 
+_COMMENT = (b"#", b"%")
+
+
 def looks_like_sfapp(data: bytes) -> bool:
     """True when the first non-empty lines look like ``t_ms TAG values``."""
-    lines = [ln for ln in data[:4096].split(b"\n") if ln.strip()][:5]
+    lines = [ln for ln in data[:4096].split(b"\n")
+             if ln.strip() and not ln.lstrip().startswith(_COMMENT)][:5]
     return bool(lines) and all(_LINE.match(ln) for ln in lines[:-1] or lines)
 
 
@@ -48,7 +52,7 @@ def read_sfapp(data: bytes, source: str) -> SensorLog:
     first_line: dict[str, int] = {}
     for lineno, raw in enumerate(text.splitlines(), start=1):
         parts = raw.split()
-        if not parts:
+        if not parts or parts[0].startswith(("#", "%")):  # blank, or a comment a user added
             continue
         if len(parts) < 2:
             raise InputError("expected 't_ms TAG values…'", where=f"{source}:{lineno}",
