@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import click
 import numpy as np
@@ -39,10 +40,11 @@ def _phone(duration: float, rate: float, mag_rate: float | None, seed: int
                         f"({n_dist} disturbed)")
 
 
-def _car(duration: float, rate: float, seed: int) -> tuple[SensorLog, SensorLog, str]:
+def _car(duration: float, rate: float, seed: int,
+         **options: Any) -> tuple[SensorLog, SensorLog, str]:
     from fusecli.simulate.car import simulate_car
 
-    sim = simulate_car(duration, seed, imu_rate=rate)
+    sim = simulate_car(duration, seed, imu_rate=rate, **options)
     log = SensorLog(sources=["simulate:car"])
     log.add("wheels", make_stream("wheels", sim.t_wheel_ns, sim.wheels, ("fl", "fr", "rl", "rr"),
                                   "rad/s", frame="world"))

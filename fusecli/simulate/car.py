@@ -90,9 +90,16 @@ def simulate_car(duration_s: float = 120.0, seed: int = 0, *, imu_rate: float = 
                  radius_error: tuple[float, float, float, float] = (0.004, -0.003, 0.006, 0.002),
                  track: float = 1.62, wheelbase: float = 2.84, gyro_bias: float = 0.004,
                  gyro_noise: float = 0.002, gnss_noise: float = 1.5,
+                 track_front: float = 1.51, gnss_latency: float = 0.0,
                  outage: tuple[float, float] | None = (0.60, 0.85),
                  reference: LocalENU | None = None) -> CarSim:
-    """Simulate a drive; ``radius_error`` are the relative radius errors of fl fr rl rr."""
+    """Simulate a drive; ``radius_error`` are the relative radius errors of fl fr rl rr.
+
+    Geometry of the Audi A6 of ``../shared/data/audi_odometry``: rear track ``track``, front
+    track ``track_front``, wheel base ``wheelbase``. ``gnss_latency`` [s]: each fix is the
+    position that long before its stamp (a logger that records fixes when they arrive).
+    (``sample_logs/car.csv`` was made before the front track had its own value: its front
+    wheels sit at the rear track, 1.62 m, and its fixes have no latency.)"""
     rng = np.random.default_rng(seed)
     ref = reference or LocalENU(58.40511823, 15.59196162, 80.0)
     dt = 1e-3
@@ -109,8 +116,8 @@ def simulate_car(duration_s: float = 120.0, seed: int = 0, *, imu_rate: float = 
     # ground speeds of the wheels: rear at ±B/2; front along the steered wheel directions
     v_rr = v + yaw_rate * track / 2
     v_rl = v - yaw_rate * track / 2
-    v_fr = np.hypot(v_rr, yaw_rate * wheelbase)
-    v_fl = np.hypot(v_rl, yaw_rate * wheelbase)
+    v_fr = np.hypot(v + yaw_rate * track_front / 2, yaw_rate * wheelbase)
+    v_fl = np.hypot(v - yaw_rate * track_front / 2, yaw_rate * wheelbase)
     t0_ns = 1_000_000_000
     ts_wheel = np.arange(0.0, duration_s, 1.0 / wheel_rate)
     wheels = np.column_stack([
@@ -128,7 +135,8 @@ def simulate_car(duration_s: float = 120.0, seed: int = 0, *, imu_rate: float = 
     ts_gnss = np.arange(0.0, duration_s, 1.0 / gnss_rate)
     if outage is not None:
         ts_gnss = ts_gnss[(ts_gnss < outage[0] * duration_s) | (ts_gnss > outage[1] * duration_s)]
-    enu = np.column_stack([np.interp(ts_gnss, t, x), np.interp(ts_gnss, t, y),
+    t_fix = ts_gnss - gnss_latency  # the instant each fix describes
+    enu = np.column_stack([np.interp(t_fix, t, x), np.interp(t_fix, t, y),
                            np.zeros(ts_gnss.size)])
     enu += gnss_noise * rng.standard_normal(enu.shape) * np.array([1.0, 1.0, 1.5])
     lat, lon, alt = ref.to_lla(enu)
@@ -141,6 +149,7 @@ def simulate_car(duration_s: float = 120.0, seed: int = 0, *, imu_rate: float = 
         t_truth_ns=t0_ns + np.round(t[tt] * 1e9).astype(np.int64),
         truth=np.column_stack([x[tt], y[tt], psi[tt], v[tt], yaw_rate[tt]]),
         radii=radii, reference=ref,
-        params={"track": track, "wheelbase": wheelbase, "nominal_radius": nominal_radius,
+        params={"track": track, "track_front": track_front, "gnss_latency": gnss_latency,
+                "wheelbase": wheelbase, "nominal_radius": nominal_radius,
                 "n_cog": n_cog, "gyro_bias_z": gyro_bias},
     )

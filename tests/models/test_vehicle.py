@@ -4,6 +4,8 @@ showing that the radius scales are observable and keep dead reckoning through a 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,8 @@ from fusecli.models.registry import MODELS, create_model
 from fusecli.models.sensors import wheels
 
 from ._util import fd_jac, integrate
+
+REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 STATES = ("px", "py", "v", "h", "omega", "bgz", "kl", "kr")
 
@@ -320,3 +324,34 @@ def test_gnss_latency_is_the_position_tau_seconds_earlier(model: str) -> None:
             create_model("odometry").state_names)
     with pytest.raises(ModelError, match="latency"):
         create_model("gnss_position", {"dim": 2, "latency": -1.0})
+
+
+def test_vehicle_yaml_on_a_simulated_drive_with_the_audi_geometry_and_gnss_latency(
+        tmp_path) -> None:
+    """configs/vehicle.yaml as shipped (four wheels, front track 1.51 m, GNSS latency 0.75 s)
+    on a simulated drive with that geometry and latency (RTS, as configured): positions
+    within 0.6 m RMS of the truth through a GNSS outage, heading within 0.4°; without the
+    latency model (τ = 0) the along-track error of the late fixes (v·τ ≈ 7 m) shows
+    (measured 0.45 m / 0.24° vs 1.96 m; seed 4: 0.32 m / 0.09° vs 5.2 m)."""
+    from fusecli.cli.simulate_cmd import _car
+    from fusecli.config import load_config
+    from fusecli.models.sensors.gnss import LocalENU
+    from fusecli.pipeline import run
+
+    log, truth, _ = _car(90.0, 100.0, 3, gnss_latency=0.75)
+    pos = truth["pos"]
+    errs = {}
+    for lat in (0.75, 0.0):
+        cfg = load_config(REPO_CONFIGS / "vehicle.yaml", [f"sensors.gnss.params.latency={lat}"])
+        res = run(cfg, log)
+        ref = res.report["enu_reference"]
+        shift = LocalENU(ref["lat_deg"], ref["lon_deg"], ref["alt_m"]).to_enu(
+            *LocalENU(58.40511823, 15.59196162, 80.0).to_lla(np.zeros((1, 3))))[0, :2]
+        est = np.column_stack([np.interp(pos.t_ns, res.t_ns, res.position[:, j])
+                               for j in (0, 1)]) - shift
+        errs[lat] = float(np.sqrt(np.mean(np.sum((est - pos.values[:, :2]) ** 2, axis=1))))
+        if lat:
+            h = np.interp(pos.t_ns, res.t_ns, res.column("h"))
+            dh = np.angle(np.exp(1j * (h - truth["psi"].values[:, 0])))
+            assert np.degrees(np.sqrt(np.mean(dh**2))) < 0.4
+    assert errs[0.75] < 0.6 and errs[0.0] > 1.5, errs
