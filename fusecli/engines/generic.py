@@ -363,8 +363,11 @@ def run_engine(cfg: Config, log: SensorLog) -> RunResult:
     res = run_filter(work, motion, bindings, spec, x0, P0, filtered_cov=False)
     x = res.x_smooth if res.x_smooth is not None else res.x
     P = res.P_smooth if res.P_smooth is not None else res.P
-    err_std = np.maximum(P[:, :, 0] if P.shape[2] == 1 else np.einsum("nii->ni", P), 0.0)
-    np.sqrt(err_std, out=err_std)  # in place: one (N, n_e) array less at the peak
+    # diagonal rows become the standard deviations in place (P is not used after this): one
+    # (N, n_e) array less at a long log's peak
+    var = P[:, :, 0] if P.shape[2] == 1 else np.einsum("nii->ni", P)
+    err_std = np.maximum(var, 0.0, out=var if P.shape[2] == 1 else None)
+    np.sqrt(err_std, out=err_std)
     # the covariance rows are not needed any more: free them before the next arrays (a long
     # log's peak memory, issue 13)
     del P

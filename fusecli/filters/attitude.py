@@ -175,10 +175,13 @@ t_mag_ns=None, mag=None, params=AttitudeParams(), smoother=False) -> AttitudeRes
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from fusecli import progress
 from fusecli.errors import InputError, NumericalError
 from fusecli.filters import attitude_kernel as ak
 
@@ -513,8 +516,15 @@ class AttitudeFilter:
     def update(self, t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray | None = None,
                acc: np.ndarray | None = None, t_mag_ns: np.ndarray | None = None,
                mag: np.ndarray | None = None, *, full_cov: bool = False,
-               _store: bool = False) -> AttitudeResult:
-        """Process one chunk; measurements after the chunk's last gyro stamp wait for the next."""
+               _store: bool = False, _report: Callable[[int], None] | None = None,
+               _chunk: int | None = None) -> AttitudeResult:
+        """Process one chunk; measurements after the chunk's last gyro stamp wait for the next.
+
+        The kernel runs over it in pieces of gyro samples (``_chunk``, default adapted to
+        ``loop.CHUNK_SECONDS`` per call; cut between distinct stamps), each continuing the
+        smoother's store, telling ``_report`` their sample counts: the result is that of one
+        call, bit for bit.
+        """
         if self._state is None:
             raise RuntimeError("AttitudeFilter.update() before initialize()")
         s = self._state
@@ -550,10 +560,10 @@ class AttitudeFilter:
         store_P = np.empty((n_store, 21), dtype=np.float32)
         store_ti = np.empty((n_store, 2), dtype=np.int64)
         info = np.zeros(6, dtype=np.int64)
-        ak.run_kernel(tg, g, ta, a, tm, m, self.coeffs[0], s.st[0], self._W, out_q, out_b,
-                      out_pd, out_P, nis_a, ok_a, nis_m, ok_m, store, store_P, store_ti,
-                      info)
-        status, where, ca, cm, ns = (int(v) for v in info[:5])
+        status, where, ca, cm = self._run_pieces(
+            (tg, g, ta, a, tm, m), (out_q, out_b, out_pd, out_P, nis_a, ok_a, nis_m, ok_m),
+            (store, store_P, store_ti), info, _report, _chunk)
+        ns = int(info[4])
         if status != ak.STATUS_OK:
             kind = {ak.STATUS_GYR: ("gyro propagation", tg),
                     ak.STATUS_ACC: ("accelerometer update", ta),
@@ -571,6 +581,53 @@ class AttitudeFilter:
         if _store:
             self._last_store = (store, store_P, store_ti, ns, tg, g)
         return res
+
+    def _run_pieces(self, streams: tuple[np.ndarray, ...], outs: tuple[np.ndarray, ...],
+                    stores: tuple[np.ndarray, ...], info: np.ndarray,
+                    report: Callable[[int], None] | None, chunk: int | None
+                    ) -> tuple[int, int, int, int]:
+        """``run_kernel`` over the streams in pieces of gyro samples; (status, index of the
+        failing sample in its stream, acc consumed, mag consumed); info[4]: store rows."""
+        from fusecli.filters import loop
+
+        tg, g, ta, a, tm, m = streams
+        out_q, out_b, out_pd, out_P, nis_a, ok_a, nis_m, ok_m = outs
+        store, store_P, store_ti = stores
+        full = out_P.shape[0] > 0
+        ng = tg.shape[0]
+        size = loop.CHUNK_FIRST if chunk is None else max(1, int(chunk))
+        g0 = ia = im = 0
+        while True:
+            g1 = min(ng, g0 + size)
+            while 0 < g1 < ng and tg[g1] == tg[g1 - 1]:
+                g1 += 1  # equal stamps in one piece (ties: gyro before acc, as in one call)
+            last = g1 >= ng
+            ns0 = int(info[4])
+            info[:4] = 0
+            info[5] = 0 if last else 1
+            t0 = time.perf_counter()
+            ak.run_kernel(tg[g0:g1], g[g0:g1], ta[ia:], a[ia:], tm[im:], m[im:],
+                          self.coeffs[0], self._state.st[0], self._W,  # type: ignore[union-attr]
+                          out_q[g0:g1], out_b[g0:g1], out_pd[g0:g1],
+                          out_P[g0:g1] if full else out_P, nis_a[ia:], ok_a[ia:], nis_m[im:],
+                          ok_m[im:], store, store_P, store_ti, info)
+            status = int(info[0])
+            if status != ak.STATUS_OK:
+                base = {ak.STATUS_GYR: g0, ak.STATUS_ACC: ia, ak.STATUS_MAG: im}[status]
+                return status, base + int(info[1]), ia + int(info[2]), im + int(info[3])
+            if store.shape[0] > 0 and g0 > 0:
+                store_ti[ns0:int(info[4]), 1] += g0  # the rows name gyro samples of the piece
+            ia += int(info[2])
+            im += int(info[3])
+            if report is not None:
+                report(g1 - g0)
+            if last:
+                return status, 0, ia, im
+            if chunk is None:
+                spent = time.perf_counter() - t0
+                grow = 4.0 if spent <= 0.0 else min(4.0, loop.CHUNK_SECONDS / spent)
+                size = int(min(loop.CHUNK_MAX, max(loop.CHUNK_MIN, size * grow)))
+            g0 = g1
 
 
 def _rot(q: np.ndarray) -> np.ndarray:
@@ -627,8 +684,9 @@ def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, ac
     if m0 is None and p.use_mag:
         assert f._state is not None
         f._state.st[0]["mag_ref_valid"] = 0  # the reference is the first magnetometer sample
-    res = f.update(tg, g, ta, a, tm if p.use_mag else None, m if p.use_mag else None,
-                   full_cov=full_cov, _store=smoother)
+    with progress.task("filtering", total=tg.size, unit="sample") as bar:
+        res = f.update(tg, g, ta, a, tm if p.use_mag else None, m if p.use_mag else None,
+                       full_cov=full_cov, _store=smoother, _report=bar.update)
     if smoother:
         store, store_P, store_ti, ns, tgs, gs = f._last_store
         n = tg.size
@@ -636,9 +694,11 @@ def run_attitude(t_gyr_ns: np.ndarray, gyr: np.ndarray, t_acc_ns: np.ndarray, ac
         sb = np.empty((n, 3))
         spd = np.empty((n, 6))
         written = np.zeros(n, dtype=np.bool_)
-        bad = ak.rts_kernel(store, store_P, store_ti, ns, tgs, gs, f.coeffs[0], sq, sb, spd,
-                            written, np.zeros((6, 6, 6)), np.zeros(ak.RTS_WK_LEN),
-                            ak.new_state()[0])
+        with progress.task("smoothing", total=n, unit="sample") as bar:  # one compiled call
+            bad = ak.rts_kernel(store, store_P, store_ti, ns, tgs, gs, f.coeffs[0], sq, sb,
+                                spd, written, np.zeros((6, 6, 6)), np.zeros(ak.RTS_WK_LEN),
+                                ak.new_state()[0])
+            bar.set(n)
         if bad >= 0:
             raise NumericalError(f"RTS smoother: predicted covariance not positive definite at "
                                  f"step {bad}")

@@ -1007,7 +1007,9 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
     """Merge the three sorted streams on the fly and run the filter over them.
 
     info (int64, 6) on return: status, stream index of the failing event, acc consumed, mag
-    consumed, smoother rows written, output slot of the last gyro sample.
+    consumed, smoother rows on the store. Given: info[4] the rows already on the store (a pass
+    run in chunks continues it; 0 otherwise), info[5] = 1 when more chunks of the same pass
+    follow (the store's final row waits for the last one).
     Measurements stamped after the last gyro sample are left unconsumed (the caller keeps them
     for the next chunk). On ties the order is gyro, acc, mag.
     """
@@ -1021,7 +1023,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
     ig = 0
     ia = 0
     im = 0
-    ns = 0
+    ns = info[4]
     kw = -1  # last output row written; rows skipped over are set to NaN (outputs come empty)
     info[0] = STATUS_OK
     do_rest = co.rest_var > 0.0
@@ -1123,7 +1125,7 @@ def run_kernel(t_gyr: np.ndarray, gyr: np.ndarray, t_acc: np.ndarray, acc: np.nd
         _write_out(st, ng - 1, out_q, out_b, out_pd, out_P)
         kw = ng - 1
     _write_nan(kw + 1, ng, out_q, out_b, out_pd, out_P)
-    if do_store and info[0] == STATUS_OK:
+    if do_store and info[0] == STATUS_OK and info[5] == 0:
         _store_row(st, store, store_P, store_ti, ns, st.t, ng)
         ns += 1
     info[2] = ia

@@ -160,3 +160,48 @@ def test_smoothed_rows_written_over_the_filtered_ones(case: str) -> None:
         assert np.array_equal(res.P_smooth, both.P_smooth)
         assert np.array_equal(res.x_smooth, both.x_smooth)
         assert np.array_equal(res.x, both.x)  # the filtered states are kept
+
+
+def _phone_streams(duplicates: bool) -> tuple[np.ndarray, ...]:
+    """gyro, acc, mag of the sample log (gated accelerometer and magnetometer updates,
+    rejection runs); with ``duplicates`` some gyro stamps repeated."""
+    from fusecli.io import read_log
+    from tests.conftest import REPO
+
+    log = read_log([REPO / "sample_logs" / "phone.csv"])
+    tg = log["gyr"].t_ns.copy()
+    if duplicates:
+        tg[1::97] = tg[0:-1:97][: tg[1::97].size]
+    return (tg, log["gyr"].values, log["acc"].t_ns, log["acc"].values, log["mag"].t_ns,
+            log["mag"].values)
+
+
+@pytest.mark.parametrize("duplicates", [False, True])
+def test_attitude_pass_in_pieces_gives_the_one_call_result(duplicates: bool) -> None:
+    """The attitude engine's kernel runs in pieces of gyro samples (for the progress bar):
+    pieces of 1, 7 and 500 samples give the forward outputs, the events and the RTS
+    smoother's result (whose store the pieces continue) of one call, bit for bit."""
+    from fusecli.filters import attitude as att
+
+    tg, g, ta, a, tm, m = _phone_streams(duplicates)
+    update = att.AttitudeFilter.update
+
+    def run(chunk: int) -> Any:
+        def pieces(self: Any, *args: Any, **kw: Any) -> Any:
+            return update(self, *args, **kw, _chunk=chunk)
+
+        att.AttitudeFilter.update = pieces  # type: ignore[method-assign]
+        try:
+            return att.run_attitude(tg, g, ta, a, tm, m, smoother=True)
+        finally:
+            att.AttitudeFilter.update = update  # type: ignore[method-assign]
+
+    one = run(10**9)
+    assert one.acc_rejected.any() and one.mag_rejected.any()  # gating happens in this log
+    for chunk in (1, 7, 500):
+        res = run(chunk)
+        for name in ("q", "bias", "P_diag", "nis_acc", "acc_rejected", "nis_mag",
+                     "mag_rejected", "q_smooth", "bias_smooth", "P_diag_smooth"):
+            assert np.array_equal(getattr(one, name), getattr(res, name), equal_nan=True), (
+                name, chunk)
+        assert one.events == res.events
