@@ -13,6 +13,7 @@ what to do.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +72,8 @@ def read_log(
     what = Path(str(names[0])).name if len(names) == 1 else f"{len(names)} logs"
     with progress.task(f"reading {what}", total=total, unit="B") as bar:
         try:
-            return _read_log(paths, mapping, fmt, stdin=stdin)
+            return _read_log(paths, mapping, fmt, stdin=stdin,
+                             done=lambda p: bar.update(_file_size(p) or 0))
         finally:
             bar.set(total or 0)
             _release_arrow_memory()
@@ -106,7 +108,9 @@ def _read_log(
     fmt: str | None = None,
     *,
     stdin: io.BufferedIOBase | None = None,
+    done: Callable[[str | Path], None] = lambda _p: None,
 ) -> SensorLog:
+    """``read_log``'s work; ``done(path)`` after each file is read."""
     if isinstance(paths, str | Path):
         paths = [paths]
     if not paths:
@@ -125,10 +129,11 @@ def _read_log(
     all_mcap = all(_is_mcap(p, sources) or _bag(p, sources) is not None for p in paths)
     if section is not None and (fmt == "csv" or (fmt == "auto" and not all_mcap
                                                  and _has_csv_streams(section))):
-        return _not_empty(_read_mapped(paths, section, sources), paths)
+        return _not_empty(_read_mapped(paths, section, sources, done), paths)
     log = SensorLog()
     for p in paths:
         log.merge(_read_one(p, fmt, section, sources))
+        done(p)
     return _not_empty(log, paths)
 
 
@@ -207,7 +212,8 @@ def _has_csv_streams(section: YDict) -> bool:
                                   and section.get("format", "csv") != "mcap")
 
 
-def _read_mapped(paths: list[str | Path], section: YDict, sources: _Sources) -> SensorLog:
+def _read_mapped(paths: list[str | Path], section: YDict, sources: _Sources,
+                 done: Callable[[str | Path], None] = lambda _p: None) -> SensorLog:
     entries = file_entries(section)
     log = SensorLog()
     if [str(p) for p in paths] == ["-"]:
@@ -226,6 +232,7 @@ def _read_mapped(paths: list[str | Path], section: YDict, sources: _Sources) -> 
         src = sources.get(path)
         check_binary(src)
         log.merge(read_mapped_csv(src.body, src.name, entry, section))
+        done(path)
     return log
 
 

@@ -134,3 +134,30 @@ def test_convert_and_calibrate_bars(command: str, repo: Path, tmp_path: Path) ->
     code, text = _run_on_pty([*args, "-q"])
     assert code == 0, text
     assert "reading" not in text and "B/s" not in text and "%|" not in text, text
+
+
+def test_reading_counts_the_bytes_of_each_file(tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """read_log reports each file's size as it is read (two logs: two steps), the total known
+    before the first."""
+    from fusecli.io import read_log
+
+    files = []
+    for k, stream in enumerate(("acc", "gyr")):
+        f = tmp_path / f"{stream}.csv"
+        rows = "".join(f"{0.01 * i:.2f},{i},{k},9.81\n" for i in range(50 + 100 * k))
+        f.write_text(f"t,{stream}_x,{stream}_y,{stream}_z\n{rows}")
+        files.append(f)
+    seen: list[tuple[float | None, float]] = []
+    update = progress.Bar.update
+
+    def record(self: progress.Bar, n: float = 1) -> None:
+        seen.append((self.total, n))
+        update(self, n)
+
+    monkeypatch.setattr(progress.Bar, "update", record)
+    log = read_log(files)
+    assert set(log) == {"acc", "gyr"}
+    sizes = [f.stat().st_size for f in files]
+    assert seen[:2] == [(sum(sizes), sizes[0]), (sum(sizes), sizes[1])]
+    assert sum(n for _t, n in seen) == sum(sizes)  # then complete, nothing counted twice
