@@ -107,26 +107,33 @@ def write_trajectory_csv(result: RunResult, path: str | Path | IO[bytes],
             write(fh)
 
 
-def tum_array(result: RunResult) -> np.ndarray:
-    """(N, 8) array ``t tx ty tz qx qy qz qw`` of a result (needs a quaternion or position)."""
+def tum_array(result: RunResult, rows: slice = slice(None)) -> np.ndarray:
+    """(N, 8) array ``t tx ty tz qx qy qz qw`` of a result's rows (needs a quaternion or
+    position)."""
     if result.quaternion is None and result.position is None:
         raise ValueError("the result has neither attitude nor position")
-    n = result.n
-    pos = result.position if result.position is not None else np.zeros((n, 3))
-    q = result.quaternion if result.quaternion is not None else np.tile([1.0, 0, 0, 0], (n, 1))
-    return np.column_stack([result.t_ns * 1e-9, pos, q[:, 1:4], q[:, 0]])
+    t = result.t_ns[rows]
+    n = t.shape[0]
+    pos = result.position[rows] if result.position is not None else np.zeros((n, 3))
+    q = (result.quaternion[rows] if result.quaternion is not None
+         else np.tile([1.0, 0, 0, 0], (n, 1)))
+    return np.column_stack([t * 1e-9, pos, q[:, 1:4], q[:, 0]])
 
 
-def write_tum(result: RunResult, path: str | Path) -> None:
-    """Write a TUM trajectory file (atomically)."""
+def write_tum(result: RunResult, path: str | Path, chunk_rows: int = 1 << 16) -> None:
+    """Write a TUM trajectory file (atomically), ``chunk_rows`` rows at a time (a long log's
+    text and (N, 8) table are never in memory at once)."""
     from fusecli.io.numfmt import format_rows
 
-    data = tum_array(result)
+    if result.quaternion is None and result.position is None:
+        raise ValueError("the result has neither attitude nor position")
     with atomic_open(path, "wb") as fh:
         fh.write(b"# t tx ty tz qx qy qz qw (body-to-world, written by fuse)\n")
-        for chunk in format_rows(data, [T_DIGITS] + [STATE_DIGITS] * 7, sep=" ",
-                                 nan_empty=False):
-            fh.write(chunk)
+        for i in range(0, result.n, chunk_rows):
+            part = tum_array(result, slice(i, i + chunk_rows))
+            for chunk in format_rows(part, [T_DIGITS] + [STATE_DIGITS] * 7, sep=" ",
+                                     nan_empty=False):
+                fh.write(chunk)
 
 
 def read_tum(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
