@@ -274,6 +274,23 @@ def reals(node: Any, key: Any, value: Any, *, lo: float | None = None,
     return real(node, key, value, lo=lo, lo_open=lo_open)
 
 
+#: magnitudes a noise, std or positive model parameter may take: beyond them the filter's
+#: squares under- or overflow (std 1e-300 or an initial std 1e300 gave exit 3, "non-finite")
+PHYSICAL_RANGE = (1e-15, 1e9)
+
+
+def physical(node: Any, key: Any, value: float | tuple[float, ...], *, positive: bool = True
+             ) -> float | tuple[float, ...]:
+    """``value`` (a number or numbers) if each lies in ``PHYSICAL_RANGE`` (0 allowed unless
+    ``positive``), else a ConfigError at ``key``."""
+    lo, hi = PHYSICAL_RANGE
+    for v in value if isinstance(value, tuple) else (value,):
+        if abs(v) > hi or (v != 0 or positive) and abs(v) < lo:
+            raise _fail(node, key, f"'{key}' = {v:g} is beyond any physical value "
+                                   f"({lo:g} … {hi:g})", "check the unit and the exponent")
+    return value
+
+
 def name(node: Any, key: Any, value: Any) -> str:
     """A name (a string; numbers are taken as written)."""
     if isinstance(value, bool) or value is None or isinstance(value, dict | list):
@@ -398,8 +415,10 @@ def check_params(node: YDict, spec: Mapping[str, tuple[Any, tuple[str, ...] | No
             v = integer(node, key, value, lo=0 if choices is None else -(2**31))
         elif isinstance(default, float) and isinstance(value, list):
             v = reals(node, key, value, lo=lo, lo_open=lo_open)
+            v = physical(node, key, v, positive=lo_open) if lo is not None else v
         elif isinstance(default, float) or default is None:
             v = real(node, key, value, lo=lo, lo_open=lo_open)
+            v = physical(node, key, v, positive=lo_open) if lo is not None else v
         elif isinstance(default, tuple):
             v = reals(node, key, value, lo=lo, lo_open=lo_open)
         elif isinstance(default, str):
@@ -744,8 +763,10 @@ def _sensor(sensors: YDict, sname: Any, engine_is_attitude: bool,
     stream = name(node, "stream", node.get("stream", sname))
     model = None if node.get("model") is None else name(node, "model", node["model"])
     params = section(node, "params")
-    std = None if node.get("std") is None else reals(node, "std", node["std"], lo=0.0)
-    noise = None if node.get("noise") is None else reals(node, "noise", node["noise"], lo=0.0)
+    std = None if node.get("std") is None else physical(
+        node, "std", reals(node, "std", node["std"], lo=0.0))
+    noise = None if node.get("noise") is None else physical(
+        node, "noise", reals(node, "noise", node["noise"], lo=0.0))
     comps = None if node.get("components") is None else names(node, "components",
                                                               node["components"])
     values = dict(params)
@@ -818,7 +839,7 @@ def _init(f: YDict) -> InitConfig:
         sub = section(node, part)
         for k, v in sub.items():
             out[part][str(k)] = (real(sub, k, v) if part == "x0"
-                                 else real(sub, k, v, lo=0.0, lo_open=True))
+                                 else physical(sub, k, real(sub, k, v, lo=0.0, lo_open=True)))
             wheres[f"{part}.{k}"] = where(sub, k)
     return InitConfig(_frozen(out["x0"]), _frozen(out["std"]), _frozen(wheres))
 
@@ -827,7 +848,7 @@ def _init(f: YDict) -> InitConfig:
 UKF_MIN_ALPHA = 1e-4
 
 
-def _filter(tree: YDict) -> FilterConfig:
+def _filter(tree: YDict, *, engine: bool = False) -> FilterConfig:
     f = section(tree, "filter", SCHEMA["filter"], "filter")
     ukf = section(f, "ukf", SCHEMA["filter.ukf"], "filter.ukf")
     pf = section(f, "pf", SCHEMA["filter.pf"], "filter.pf")
@@ -855,7 +876,7 @@ def _filter(tree: YDict) -> FilterConfig:
     wheres.update({f"pf.{k}": w for k, w in key_wheres(pf).items()})
     ftype = choice(f, "type", f.get("type", "ekf"), FILTER_TYPES)
     smoother = choice(f, "smoother", "none" if smoother is False else smoother, SMOOTHERS)
-    if smoother == "rts" and ftype == "pf":
+    if smoother == "rts" and ftype == "pf" and not engine:  # (the attitude engine says more)
         raise ConfigError("the RTS smoother needs an ekf or ukf filter, not pf",
                           where=wheres.get("smoother", wheres[""]),
                           hint="use filter.type: ekf or ukf, or filter.smoother: none")
@@ -943,7 +964,7 @@ def _calibration(tree: YDict) -> CalibrationConfig:
 
 def _validate(tree: YDict, source: str) -> Config:
     model = _model(tree, source)
-    filt = _filter(tree)
+    filt = _filter(tree, engine=model.name in ENGINE_MODELS)
     sensors_node = section(tree, "sensors")
     sensors = {str(n): _sensor(sensors_node, n, model.name in ENGINE_MODELS, filt.gate)
                for n in sensors_node}

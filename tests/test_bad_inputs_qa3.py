@@ -357,7 +357,16 @@ EXIT1 = [
     ("model: {name: attitude, params: {gyro_noise: 1e300}}\nsensors: {gyr: {role: input}, "
      "acc: {}}\n", "phone", [], r"c\.yaml:1 \(model\.params\.gyro_noise\).*beyond any physical"),
     ("model: {name: attitude}\nsensors: {gyr: {role: input}, acc: {std: 1e300}}\n", "phone", [],
-     r"sensors\.acc\.std = 1e\+300 is beyond"),
+     r"\(sensors\.acc\.std\): 'std' = 1e\+300 is beyond any physical"),
+    ("model: {name: kinematic, params: {dim: 2, order: 2}}\nsensors: {gnss: {model: "
+     "gnss_position, std: 1e-300, params: {dim: 2}}}\n", "target", [],
+     r"c\.yaml:2 \(sensors\.gnss\.std\): 'std' = 1e-300 is beyond"),
+    ("model: {name: kinematic, params: {dim: 2, order: 2}}\nsensors: {gnss: {model: "
+     "gnss_position, std: 1, params: {dim: 2}}}\nfilter: {init: {std: {px: 1e300}}}\n",
+     "target", [], r"\(filter\.init\.std\.px\): 'px' = 1e\+300 is beyond"),
+    ("model: {name: kinematic, params: {dim: 2, order: 2, noise: 1e300}}\nsensors: {gnss: "
+     "{model: gnss_position, std: 1, params: {dim: 2}}}\n", "target", [],
+     r"\(model\.params\.noise\): 'noise' = 1e\+300 is beyond"),
     ("model: {name: kinematic, params: {dim: 2, order: 2}}\nsensors: {gnss: {model: "
      "gnss_position, std: 1, params: {dim: 2}}}\nfilter: {type: ukf, ukf: {alpha: 1e-9}}\n",
      "target", [], r"filter\.ukf\.alpha\): 'alpha' must be ≥ 0\.0001"),
@@ -373,7 +382,8 @@ def _target(tmp: Path) -> str:
 
 
 @pytest.mark.parametrize(("text", "log", "extra", "match"), EXIT1,
-                         ids=["gyro_noise 1e300", "acc std 1e300", "ukf alpha 1e-9",
+                         ids=["gyro_noise 1e300", "acc std 1e300", "gnss std 1e-300 (exit 3)",
+                              "init std 1e300 (exit 3)", "model noise 1e300", "ukf alpha 1e-9",
                               "ukf kappa -n"])
 def test_absurd_parameters_exit_2_not_1(text, log, extra, match, tmp_path):
     cfg = _write(tmp_path, "c.yaml", text)
