@@ -285,7 +285,7 @@ def physical(node: Any, key: Any, value: float | tuple[float, ...], *, positive:
     ``positive``), else a ConfigError at ``key``."""
     lo, hi = PHYSICAL_RANGE
     for v in value if isinstance(value, tuple) else (value,):
-        if abs(v) > hi or (v != 0 or positive) and abs(v) < lo:
+        if abs(v) > hi or ((v != 0 or positive) and abs(v) < lo):
             raise _fail(node, key, f"'{key}' = {v:g} is beyond any physical value "
                                    f"({lo:g} … {hi:g})", "check the unit and the exponent")
     return value
