@@ -37,12 +37,13 @@ from fusecli.io import series as sv
 from fusecli.io.atomic import atomic_open
 from fusecli.results import RunResult
 
-#: blocks of the min/max envelope of a line (≤ 2·BINS points per series; ~1 per pixel column)
-BINS = 1000
+#: blocks of the min/max envelope of a line (≤ 2·BINS points per series; ~1 per pixel column
+#: of the 710-pixel-wide plot area)
+BINS = 700
 #: smooth series (attitude, biases, states) are read at a stride keeping at most this many
-#: samples before their envelope is taken (1 h at 400 Hz: every 6th sample, 67 Hz; spiky
+#: samples before their envelope is taken (1 h at 400 Hz: every 15th sample, 27 Hz; spiky
 #: series — NIS, the stand-still statistic — always use every sample)
-MAX_SMOOTH = 250_000
+MAX_SMOOTH = 100_000
 #: most points of a path or of scattered GNSS fixes
 MAX_POINTS = 5000
 #: most markers of rejected updates per sensor (a marker costs more to draw than a vertex)
