@@ -627,3 +627,16 @@ def test_sfapp_log_with_comment_lines_is_read(tmp_path):
     assert r.code == 0, r.err
     streams = json.loads(r.out)["streams"]
     assert streams["acc"]["samples"] == 30 and streams["gyr"]["samples"] == 30
+
+
+def test_target_blocks_do_not_change_the_track(monkeypatch):
+    # the target simulator integrates its 100 Hz truth in blocks (bounded memory, prompt
+    # Ctrl-C): heading and position carry across the block edges
+    from fusecli.simulate import target
+
+    whole = target.simulate_target(200.0, 3, rate=10.0)
+    monkeypatch.setattr(target, "_BLOCK", 997)
+    pieces = target.simulate_target(200.0, 3, rate=10.0)
+    assert np.array_equal(whole.t_ns, pieces.t_ns)
+    np.testing.assert_allclose(pieces.truth, whole.truth, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(pieces.measured, whole.measured, rtol=0, atol=1e-8)

@@ -28,18 +28,31 @@ def simulate_target(duration_s: float = 120.0, seed: int = 0, *, rate: float = 1
     rng = np.random.default_rng(seed)
     dt_true = 0.01
     n = int(duration_s / dt_true) + 1
-    t = np.arange(n) * dt_true
-    seg = np.floor(t / 15.0).astype(int)
-    rates = rng.choice([0.0, 0.0, 0.15, -0.15, 0.25, -0.1], seg.max() + 1)
+    rates = rng.choice([0.0, 0.0, 0.15, -0.15, 0.25, -0.1], int((n - 1) * dt_true / 15.0) + 1)
     rates[0] = 0.0
-    omega = rates[seg]
-    v = speed * (1 + 0.2 * np.sin(2 * np.pi * t / 60.0))
-    h = 0.5 + np.concatenate([[0.0], np.cumsum(omega[:-1] * dt_true)])
-    x = np.concatenate([[0.0], np.cumsum(v[:-1] * np.cos(h[:-1]) * dt_true)])
-    y = np.concatenate([[0.0], np.cumsum(v[:-1] * np.sin(h[:-1]) * dt_true)])
     step = round(1.0 / (rate * dt_true))
-    idx = np.arange(0, n, step)
-    truth = np.column_stack([x, y, v, h, omega])[idx]
-    meas = truth[:, :2] + noise * rng.standard_normal((idx.size, 2))
-    t_ns = 1_000_000_000 + np.round(t[idx] * 1e9).astype(np.int64)
+    # integrated in blocks of the 100 Hz truth, keeping only the measured rows: memory stays
+    # bounded (one 900 000 s run held seven 90 M-sample arrays, ~5 GB) and Ctrl-C acts promptly
+    kept = []
+    h0 = 0.5
+    x0 = y0 = 0.0
+    for a in range(0, n, _BLOCK):
+        t = np.arange(a, min(a + _BLOCK, n)) * dt_true
+        omega = rates[np.floor(t / 15.0).astype(int)]
+        v = speed * (1 + 0.2 * np.sin(2 * np.pi * t / 60.0))
+        h = h0 + np.concatenate([[0.0], np.cumsum(omega[:-1] * dt_true)])
+        c, s_ = v * np.cos(h) * dt_true, v * np.sin(h) * dt_true
+        x = x0 + np.concatenate([[0.0], np.cumsum(c[:-1])])
+        y = y0 + np.concatenate([[0.0], np.cumsum(s_[:-1])])
+        h0, x0, y0 = h[-1] + omega[-1] * dt_true, x[-1] + c[-1], y[-1] + s_[-1]
+        rows = np.arange(-a % step, t.size, step)
+        kept.append(np.column_stack([x, y, v, h, omega, t])[rows])
+    truth_t = np.concatenate(kept)
+    truth = truth_t[:, :5]
+    meas = truth[:, :2] + noise * rng.standard_normal((truth.shape[0], 2))
+    t_ns = 1_000_000_000 + np.round(truth_t[:, 5] * 1e9).astype(np.int64)
     return TargetSim(t_ns, meas, truth)
+
+
+#: 100 Hz truth steps integrated at once
+_BLOCK = 1 << 20
