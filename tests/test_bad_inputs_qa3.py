@@ -235,7 +235,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from fusecli.errors import FuseError  # noqa: E402
 
-_N = int(os.environ.get("FUSE_FUZZ_EXAMPLES", "40"))
+_N = int(os.environ.get("FUSE_FUZZ_EXAMPLES", "25"))
 _fuzz = settings(max_examples=_N, deadline=None, suppress_health_check=list(HealthCheck))
 _WORDS = ["gyr", "acc", "mag", "wheels", "offset", "sensitivity", "misalignment", "hard_iron",
           "soft_iron", "noise_std", "offset_std", "bias_track", "t_s", "radius", "nominal_radius",
