@@ -9,7 +9,10 @@ Targets: ahrs ≤ 15 s wall and ≤ 1.2 GB peak RSS, rigid_body + RTS ≤ 2 GB (
 
 ``--chunking`` measures instead, in one process, what running the generic filter's compiled
 loop in chunks (so that it can report progress) costs against one call over the whole log:
-rigid_body's forward pass over the log, the two ways alternated, loop time only.
+rigid_body's forward pass over the log, the two ways alternated, loop time only; and the
+same for the attitude engine's forward pass (ahrs, with the smoother's store). Times are the
+CPU time of the calling thread (the compiled loops run in it), which a loaded machine
+disturbs far less than wall time.
 
     python benchmarks/bench_run.py [--minutes 60] [--log LOG.csv] [--keep DIR]
     python benchmarks/bench_run.py --config configs/rigid_body.yaml [--set output.rerun=false]
@@ -75,9 +78,9 @@ def chunking_cost(log: Path, config: str, repeat: int) -> None:
                 calls[mode] += 1
                 return call(c0, c1)
 
-            t0 = time.perf_counter()
+            t0 = time.thread_time()
             out = run_chunked(counted, a, b, report, 1 << 62 if mode == "one call" else chunk)
-            spent[mode][-1] += time.perf_counter() - t0
+            spent[mode][-1] += time.thread_time() - t0
             return out
 
         loop.run_chunked = wrapper
@@ -101,8 +104,50 @@ def chunking_cost(log: Path, config: str, repeat: int) -> None:
               "events/s")
     cost = best["chunked"] / best["one call"] - 1.0
     med = np.median(spent["chunked"]) / np.median(spent["one call"]) - 1.0
-    print(f"chunking cost, {Path(config).stem} forward pass: {100 * cost:+.1f} % loop time "
+    print(f"chunking cost, {Path(config).stem} forward pass: {100 * cost:+.1f} % loop CPU time "
           f"(best of {repeat}; medians {100 * med:+.1f} %; target ≤ 3 %)")
+
+
+def chunking_cost_attitude(log: Path, repeat: int) -> None:
+    """The attitude engine's forward pass (with the smoother's store), in pieces vs one call."""
+    import numpy as np
+
+    from fusecli.config import load_config
+    from fusecli.engines import get_engine
+    from fusecli.filters import attitude as att
+    from fusecli.io import read_log
+
+    cfg = load_config(str(REPO / "configs" / "ahrs.yaml"), ["output.rerun=false"])
+    data = read_log([str(log)], cfg.input)
+    update = att.AttitudeFilter.update
+    spent: dict[str, list[float]] = {"chunked": [], "one call": []}
+
+    def timed(mode: str) -> None:
+        def wrapper(self, *args, **kw):  # type: ignore[no-untyped-def]
+            if mode == "one call":
+                kw["_chunk"] = 1 << 62
+            t0 = time.thread_time()
+            out = update(self, *args, **kw)
+            spent[mode].append(time.thread_time() - t0)
+            return out
+
+        att.AttitudeFilter.update = wrapper  # type: ignore[method-assign]
+        try:
+            get_engine(cfg.model_name)(cfg, data)
+        finally:
+            att.AttitudeFilter.update = update  # type: ignore[method-assign]
+
+    timed("chunked")
+    spent["chunked"].clear()
+    for mode in (["one call", "chunked", "chunked", "one call"] * (3 * repeat))[: 6 * repeat]:
+        timed(mode)
+    best = {m: min(v) for m, v in spent.items()}
+    for m, v in spent.items():
+        print(f"  {m:8s}: forward pass {', '.join(f'{x:.2f}' for x in v)} s; best "
+              f"{len(data['gyr']) / best[m] / 1e6:.2f} M gyro samples/s")
+    med = np.median(spent["chunked"]) / np.median(spent["one call"]) - 1.0
+    print(f"chunking cost, ahrs forward pass: {100 * (best['chunked'] / best['one call'] - 1):+.1f}"
+          f" % CPU (best of {3 * repeat}; medians {100 * med:+.1f} %; target ≤ 3 %)")
 
 
 def run_config(config: str, log: Path, out: Path, warm: Path, sets: list[str],
@@ -154,7 +199,8 @@ def main() -> None:
                     help="Also measure fusecli.pipeline.run alone (no output files).")
     ap.add_argument("--chunking", action="store_true",
                     help="Measure the cost of the chunked generic loop instead (one process).")
-    ap.add_argument("--repeat", type=int, default=2, help="Passes per mode for --chunking.")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="Passes per mode for --chunking (ahrs: three times as many).")
     args = ap.parse_args()
     configs = args.config or [str(REPO / "configs" / c) for c in DEFAULT_CONFIGS]
     with tempfile.TemporaryDirectory() as tmp:
@@ -167,6 +213,7 @@ def main() -> None:
             print(f"simulated {args.minutes:g} min in {time.perf_counter() - t0:.1f} s "
                   f"({log.stat().st_size / 1e6:.0f} MB)")
         if args.chunking:
+            chunking_cost_attitude(log, args.repeat)
             chunking_cost(log, args.config[0] if args.config else
                           str(REPO / "configs" / "rigid_body.yaml"), args.repeat)
             return
