@@ -22,7 +22,7 @@ Motion models (state order):
 
 Sensor models: ``accelerometer``, ``gyroscope``, ``magnetometer``, ``gnss_position``,
 ``wheel_virtual_speed``, ``wheel_virtual_yaw_rate``, ``curvature``, ``quaternion_norm``,
-``rear_wheel_speeds``, ``yaw_rate_gyro``, ``odometry_twist``.
+``rear_wheel_speeds``, ``four_wheel_speeds``, ``yaw_rate_gyro``, ``odometry_twist``.
 """
 
 from __future__ import annotations

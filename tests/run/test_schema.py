@@ -163,7 +163,7 @@ REFUSED = [
      "calibration"),
     (GEN, ["calibration.gyr.ofset=[0,0,0]"], r"did you mean 'offset'", "calibration.gyr"),
     (ATT, ["filter.type=ukf"], r"error-state EKF; use model.name: quaternion", "filter.type"),
-    (ATT, ["filter.type=pf"], r"error-state EKF", "filter.type"),
+    (ATT, ["filter.type=pf", "filter.smoother=none"], r"error-state EKF", "filter.type"),
     (ATT, ["filter.max_dt=0.1"], r"filter.max_dt is not used", "filter.max_dt"),
     (ATT, ["filter.init.std.qw=1"], r"filter.init is not used", "filter"),
     (ATT, ["filter.attitude=additive_virtual"], r"multiplicative", "filter.attitude"),
