@@ -55,6 +55,7 @@ from fusecli.io.mcap_scan import (
     Channel,
     McapCorruptError,
     McapFormatError,
+    McapJoinedError,
     Scanner,
     Schema,
 )
@@ -132,10 +133,17 @@ class _Reader:
             raise ConfigError("input mapping has no streams", where="input.streams",
                               hint="e.g. streams: {acc: {topic: /imu/data}}")
         self.streams: dict | None = streams
-        self.time = str((mapping or {}).get("time", time_source))
+        raw_time = (mapping or {}).get("time", time_source)
+        self.time = str(raw_time)
         if self.time not in ("header", "log"):
-            raise ConfigError(f"time must be header or log, not {self.time!r}",
-                              where="input.time", hint="time: header (message stamps) or log")
+            csv_style = isinstance(raw_time, dict)
+            raise ConfigError(
+                f"{self.src} is read as MCAP, whose mapping takes time: header or log, not "
+                f"{raw_time!r}" + (" (a CSV mapping's time column)" if csv_style else ""),
+                where="input.time",
+                hint=("this mapping is for a CSV log: use it with the CSV file (format: csv), "
+                      "or write an MCAP mapping (topics, fields)" if csv_style
+                      else "time: header (message stamps) or log (log time)"))
         self.schemas: dict[int, Schema] = {}
         self.chans: dict[int, _Chan | None] = {}
         self.topics: dict[str, str] = {}
@@ -440,6 +448,10 @@ def read_mcap(path: str | Path, mapping: dict | None = None, *,
                 reader.schemas.setdefault(item.id, item)
             elif isinstance(item, Channel):
                 reader.add_channel(item)
+    except McapJoinedError as e:
+        raise InputError(f"two MCAP files joined into one: {e}", where=str(path),
+                         hint=f"split it (tail -c +{e.begins_at + 1} gives the second) and pass "
+                              "each file as its own LOG argument") from None
     except McapCorruptError as e:
         raise InputError(f"the MCAP file is damaged: {e}", where=str(path),
                          hint="re-record or re-convert it; `mcap recover` may rescue the "

@@ -35,6 +35,14 @@ class McapFormatError(ValueError):
     """The bytes are not an MCAP file (bad magic, empty, header missing)."""
 
 
+class McapJoinedError(McapFormatError):
+    """Another MCAP file follows this one's footer (files joined with ``cat``)."""
+
+    def __init__(self, msg: str, begins_at: int):
+        super().__init__(msg)
+        self.begins_at = begins_at
+
+
 class McapCorruptError(McapFormatError):
     """The record structure is broken beyond resynchronising (a length past the file's end)."""
 
@@ -301,6 +309,7 @@ class Scanner:
             if not seen_header:
                 raise McapFormatError("the MCAP header record is missing or cut")
             if done:
+                self._refuse_concatenated(f, offset - len(buf) + p, size)
                 self.state.complete = True
                 return
             carry = buf[p:]
@@ -310,15 +319,35 @@ class Scanner:
                 (need,) = struct.unpack_from("<Q", carry, 1)
                 start = offset - len(carry)
                 if need > MAX_RECORD:
+                    k = carry.find(MAGIC)
+                    also = (f"; an MCAP file begins at byte {start + k}: were two files "
+                            "joined? pass each as its own LOG argument" if k >= 0 else "")
                     raise McapCorruptError(
                         f"the record at byte {start} (opcode {carry[0]:#04x}) claims "
-                        f"{need} bytes (the file has {size})")
+                        f"{need} bytes (the file has {size}){also}")
                 if need + 9 > BLOCK:
                     more = f.read(min(need + 9 - len(carry), size - offset))
                     offset += len(more)
                     carry += more
         if len(carry) >= 9 and carry[0] == OP_CHUNK:
             yield from self._partial_chunk(memoryview(carry)[9:], at=offset - len(carry))
+
+    @staticmethod
+    def _refuse_concatenated(f: BinaryIO, at: int, size: int) -> None:
+        """After the footer only the closing magic may follow: another file's opening magic
+        there means two MCAP files were joined, whose second part would be silently lost."""
+        if size - at <= 64:
+            return
+        f.seek(at)
+        tail = f.read(min(size - at, 1 << 16))
+        k = tail.find(MAGIC)
+        if k >= 0 and tail.find(MAGIC, k + 1) == k + len(MAGIC):
+            k += len(MAGIC)  # this file's closing magic, then the next file's opening one
+        if k >= 0 and at + k + len(MAGIC) < size:  # not just this file's closing magic
+            raise McapJoinedError(
+                f"the file goes on after its footer: another MCAP file begins at byte "
+                f"{at + k} ({size - at - k} more bytes), whose messages would be lost",
+                at + k)
 
     def _records(self, arr: np.ndarray, start: int, end: int, *, top: bool, base: int = 0):
         """Yield records of arr[start:end]; ints report how far complete records reached.

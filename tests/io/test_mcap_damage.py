@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fusecli.errors import InputError
+from fusecli.errors import FuseError, InputError
 from fusecli.io.mcap_reader import read_mcap
 from tests.helpers import run_cli
 
@@ -133,3 +133,27 @@ def test_cut_recording_still_recovers(tmp_path):
     p.write_bytes(data[: len(data) // 2])
     log = read_mcap(p)
     assert 0 < len(log["acc"]) < N and log.meta["truncated"]
+
+
+def test_two_joined_files_are_refused_not_half_read(tmp_path):
+    """`cat a.mcap b.mcap > ab.mcap`: the reader stopped at a's footer and dropped b's
+    messages; now it names where b begins, and that offset splits the file exactly."""
+    a = write_mcap_lib(tmp_path / "a.mcap", N)
+    joined = tmp_path / "ab.mcap"
+    joined.write_bytes(a.path.read_bytes() * 2)
+    r = run_cli(["inspect", str(joined)])
+    assert r.code == 2, (r.code, r.err)
+    size = a.path.stat().st_size
+    assert "two MCAP files joined" in r.err and f"begins at byte {size}" in r.err, r.err
+    assert f"tail -c +{size + 1}" in r.err
+    assert read_mcap(a.path)  # the file alone still reads
+
+
+def test_a_csv_mapping_on_an_mcap_names_the_mix_up(tmp_path):
+    """A CSV mapping's time column given to the MCAP reader: say so instead of 'time must be
+    header or log'."""
+    a = write_mcap_lib(tmp_path / "a.mcap", N)
+    with pytest.raises(FuseError) as err:
+        read_mcap(a.path, {"time": {"column": "t", "unit": "s"}, "streams": {"acc": {}}})
+    text = str(err.value)
+    assert "a.mcap is read as MCAP" in text and "CSV mapping's time column" in text, text
