@@ -79,6 +79,8 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, x, P, u, t_last, mp, qw, ints, flts,
     w0 = np.zeros(ints[8])
     ones = np.ones(ints[9])
     Phi = np.eye(ne)
+    if {is_ekf}:  # P exactly symmetric from here on (the EKF's products rely on it)
+        _la.symmetrize(P)
     for e in range(e0, e1):
         t = ev_t[e]
         dt = (t - t_last[0]) * 1e-9

@@ -203,7 +203,7 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
     ub = W[3 * m + 3, 0:ne]
     for a in range(m):
         c = 0
-        Ua = U[a]
+        Ua = W[a, 0:ne]  # a row by itself is contiguous (a row of U has a run-time stride)
         for i in range(ne):
             Ua[i] = 0.0
         for k in range(ne):
@@ -230,15 +230,18 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
         ub[i] = U[0, i]
     for a in range(m):
         c = nzi[a, ne]
-        if a > 0:  # u of this component from the current (updated) P
+        if a > 0:  # u of this component from the current P = P₀ − Σ_{b<a} v_b v_bᵀ:
+            Ua = W[a, 0:ne]  # u = u_a(P₀) − Σ_b v_b (v_b·h), v_b kept in U[b]
             for i in range(ne):
-                ub[i] = 0.0
-            for t in range(c):
-                k = nzi[a, t]
-                hk = He[a, k]
-                Pk = P[k]
+                ub[i] = Ua[i]
+            for b in range(a):
+                Vb = W[b, 0:ne]
+                vh = 0.0
+                for t in range(c):
+                    k = nzi[a, t]
+                    vh += Vb[k] * He[a, k]
                 for i in range(ne):
-                    ub[i] += hk * Pk[i]
+                    ub[i] -= vh * Vb[i]
         s = R[a, a]
         hd = 0.0
         for t in range(c):
@@ -251,8 +254,10 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
         for i in range(ne):
             d[i] += ub[i] * g
         r = 1.0 / math.sqrt(s)  # P −= v vᵀ with v = u/√s: exactly symmetric in IEEE
+        Va = W[a, 0:ne]
         for i in range(ne):
             ub[i] *= r
+            Va[i] = ub[i]
         for i in range(ne):
             vi = ub[i]
             Pi = P[i]
@@ -276,6 +281,7 @@ def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn:
     normalize_quat(xn, qs)
     jac_to_err(F, x, xn, qs, Fne, Fe)
     cov_to_err(Qf, xn, qs, Fne, Ene, Qe)
+    symmetrize(Qe)  # (B_w diag(q) B_wᵀ etc. are symmetric only up to rounding)
     return ekf_predict_err(x, P, xn, Fe, Qe, qs, qn, smooth, Phi, Pn, W, nz, cnt)
 
 
@@ -283,7 +289,8 @@ def ekf_predict(x: Array, P: Array, xn: Array, F: Array, Qf: Array, qs: int, qn:
 def ekf_predict_err(x: Array, P: Array, xn: Array, Fe: Array, Qe: Array, qs: int, qn: int,
                     smooth: bool, Phi: Array, Pn: Array, W: Array, nz: Array,
                     cnt: Array) -> bool:
-    """``ekf_predict`` with the model's own error-state ``F_e`` and ``Q_e`` (no E maps)."""
+    """``ekf_predict`` with the model's own error-state ``F_e`` and ``Q_e`` (no E maps; P and
+    Q_e exactly symmetric, as ``linalg.sandwich_inplace`` needs)."""
     normalize_quat(xn, qs)
     if smooth:
         matmul_into(Fe, Phi, Pn)

@@ -48,7 +48,7 @@ def work(n: int, ne: int, nw: int, mmax: int) -> tuple:
     return (
         np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),             # 0 Qf, 1 W1, 2 W2
         np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)),         # 3 Fne, 4 Ene, 5 Qe
-        np.zeros((ne, ne)), np.zeros((ne, ne), dtype=np.int64),           # 6 Pn, 7 nz
+        np.zeros((ne, ne)), np.zeros((ne + 1, ne), dtype=np.int64),       # 6 Pn, 7 nz
         np.zeros(ne, dtype=np.int64), np.zeros(1),                        # 8 cnt, 9 nis
         np.zeros((2 * ne + 3 * mm + 4, max(ne, mm))), np.zeros(n),        # 10 upd, 11 xtmp
         np.zeros((mm, ne)), np.zeros((ns, n)), np.zeros((ns, n)),         # 12 He, 13 chi, 14 chin
