@@ -268,6 +268,9 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
     wl = np.empty(npart)
     _pf.exp_weights(logw, wl)
     _pf.moments_w(X, wl, xm, Pm)
+    stale = False  # xm, Pm behind X, wl: formed only where read (Q's linearisation point,
+    # the finiteness check, an output row), so a prediction followed by an update at the
+    # same stamp pays one weighted-moment pass, not two; the values are the same bits
     Zf = np.empty(npart * n)
     pw = np.zeros((2 * max(ints[9], 1) + 3, max(ints[9], 1)))
     kw = np.zeros((n + 2 * max(ints[9], 1) + 2, max(n, ints[9], 1)))
@@ -284,11 +287,14 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                 nsub = int(np.ceil(dt / sub_dt))
             h = dt / nsub
             for _k in range(nsub):
+                if stale:
+                    _pf.moments_w(X, wl, xm, Pm)
+                    stale = False
 {step}
                 {noise}
                 _pf.chol_psd(Qf, W2)
 {fprop}
-                _pf.moments_w(X, wl, xm, Pm)
+                stale = True
             t_last[0] = t
         s = ev_s[e]
         if s >= 0:
@@ -316,7 +322,7 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                         flag |= _lp.FORCED | _lp.UPDATED
                     else:
                         flag |= _lp.REJECTED
-                    _pf.moments_w(X, wl, xm, Pm)
+                    stale = True
                 elif thr[s] > 0.0 and nis > thr[s]:
                     flag |= _lp.REJECTED
                     if rej[s] == _lp.NO_RUN:
@@ -331,7 +337,10 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
                         flag |= _lp.RESAMPLED
                         _pf.resample_w(resampling, logw, wl, rng, idx, tmp)
                         _pf.take_w(X, idx, Xb, logw, wl)
+                    stale = True
+                if stale:
                     _pf.moments_w(X, wl, xm, Pm)
+                    stale = False
                 if not (_la.all_finite(xm) and _la.diag_ok(Pm)):
                     return e, _lp.ERR_NONFINITE
         else:
@@ -339,6 +348,9 @@ def run(ev_t, ev_s, ev_y, ev_out, e0, e1, X, logw, u, t_last, mp, qw, ints, flts
         ev_flag[e] = flag
         o = ev_out[e]
         if o >= 0:
+            if stale:
+                _pf.moments_w(X, wl, xm, Pm)
+                stale = False
             _lp.record(o, xm, Pm, full_cov, out_x, out_P, truth, out_nees, -1, wk[24], wk[18],
                        wk[11])
     return -1, 0
