@@ -184,11 +184,13 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
     """``ekf_update`` for a diagonal R: m sequential scalar updates, no m×m inverse.
 
     NIS (and the gate) use the full ``S = Hₑ P Hₑᵀ + R`` before any change; then for each
-    component a (``h = Hₑ[a]``, ``u = P hᵀ``, ``s = h u + R_aa``, ``K = u/s``, innovation
-    corrected by the state change so far, ``ν_a − h d``): ``d += K ν̃_a`` and
-    ``P ← P − K uᵀ − u Kᵀ + s K Kᵀ = P − u uᵀ/s`` (the Joseph form of a scalar update with
-    the optimal gain), as ``P −= v vᵀ``, ``v = u/√s``, on whole rows of P (contiguous,
-    vectorised; exactly symmetric, as ``v_i v_j = v_j v_i`` in IEEE arithmetic). Equal to
+    component a (``h = Hₑ[a]``, ``u = P_a hᵀ`` with ``P_a = P − Σ_{b<a} v_b v_bᵀ`` the
+    covariance after the components before, formed as ``u_a(P) − Σ_b v_b (v_b·h)``,
+    ``s = h u + R_aa``, ``K = u/s``, innovation corrected by the state change so far,
+    ``ν_a − h d``): ``d += K ν̃_a`` and ``P_{a+1} = P_a − K uᵀ − u Kᵀ + s K Kᵀ = P_a − v_a
+    v_aᵀ``, ``v_a = u/√s`` (the Joseph form of a scalar update with the optimal gain). P is
+    rewritten once at the end, on whole rows (contiguous, vectorised; all m downdates in one
+    pass for m ≤ 3; exactly symmetric, as ``v_i v_j = v_j v_i`` in IEEE arithmetic). Equal to
     the batch update in exact arithmetic; O(m·n_e²).
     W: work array of ≥ 3m + 4 rows of ≥ n_e columns; nzi: int work (≥ m, ≥ n_e + 1).
     """
@@ -253,20 +255,50 @@ def ekf_update_seq(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Arra
         g = (nu[a] - hd) / s
         for i in range(ne):
             d[i] += ub[i] * g
-        r = 1.0 / math.sqrt(s)  # P −= v vᵀ with v = u/√s: exactly symmetric in IEEE
+        r = 1.0 / math.sqrt(s)  # v = u/√s
         Va = W[a, 0:ne]
         for i in range(ne):
-            ub[i] *= r
-            Va[i] = ub[i]
-        for i in range(ne):
-            vi = ub[i]
-            Pi = P[i]
-            for j in range(ne):
-                Pi[j] -= vi * ub[j]
+            Va[i] = ub[i] * r
+    # P −= v_a v_aᵀ for a = 0, 1, … (exactly symmetric in IEEE: v_i v_j = v_j v_i), in one
+    # pass for m ≤ 3 (the same operations in the same order as m passes)
+    if m <= 3:
+        _downdate_fused(P, W, m)
+    else:
+        for a in range(m):
+            Va = W[a, 0:ne]
+            for i in range(ne):
+                vi = Va[i]
+                Pi = P[i]
+                for j in range(ne):
+                    Pi[j] -= vi * Va[j]
     boxplus(x, d, qs, xtmp)
     for i in range(x.shape[0]):
         x[i] = xtmp[i]
     return 0, nis
+
+
+@njit(cache=True)
+def _downdate_fused(P: Array, V: Array, m: int) -> None:
+    """``P ← P − v_0 v_0ᵀ − … − v_{m−1} v_{m−1}ᵀ`` (v_a: row a of V, m ≤ 3) in one pass."""
+    ne = P.shape[0]
+    V0 = V[0, 0:ne]
+    V1 = V[min(1, m - 1), 0:ne]
+    V2 = V[min(2, m - 1), 0:ne]
+    for i in range(ne):
+        Pi = P[i]
+        a0 = V0[i]
+        if m == 1:
+            for j in range(ne):
+                Pi[j] -= a0 * V0[j]
+        elif m == 2:
+            a1 = V1[i]
+            for j in range(ne):
+                Pi[j] = (Pi[j] - a0 * V0[j]) - a1 * V1[j]
+        else:
+            a1 = V1[i]
+            a2 = V2[i]
+            for j in range(ne):
+                Pi[j] = ((Pi[j] - a0 * V0[j]) - a1 * V1[j]) - a2 * V2[j]
 
 
 @njit(cache=True)
