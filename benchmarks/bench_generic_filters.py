@@ -9,7 +9,9 @@ Prints samples/s (best of several repeats, compile excluded) for
 * the coordinated-turn (polar) UKF with a position update per sample,
 * the particle filter (1,000 particles, odometry with GNSS updates),
 
-and the ratio against a plain numpy per-sample Python loop over the same model kernels and
+each also as its CPU-time rate scaled by the machine check to a quiet VM (the targets of
+issue 13 are judged by that: a shared VM's wall time says little), and the ratio against a
+plain numpy per-sample Python loop over the same model kernels and
 against filterpy's ExtendedKalmanFilter / UnscentedKalmanFilter loops (if installed), plus the
 start-up time of a second process (import + cached kernels + first filtered sample).
 """
@@ -97,6 +99,11 @@ def numpy_ekf(m, sensor, t, Y, x0, P0) -> None:
 
 
 LOAD = [0.0]
+#: the machine check on this VM when it is quiet [s] (the rates' scale reference)
+QUIET_CHECK = 0.19
+#: targets of issue 13 (item 5), per row name, on a quiet machine
+TARGETS = {"rigid_body EKF (22 states, acc+gyro per sample)": 200_000.0,
+           "odometry PF, 1000 particles (input + gnss update)": 20_000.0}
 
 
 def machine_check() -> float:
@@ -231,13 +238,23 @@ def main() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     wall = time.perf_counter() - t0
+    check_after = machine_check()
+    check = 0.5 * (check_before + check_after)
     print(f"load average before the run: {LOAD[0]:.2f}; best of {repeats} (Python loops: 1)")
     print(f"machine check: a fixed compiled loop took {check_before:.3f} s before and "
-          f"{machine_check():.3f} s after the runs (0.19 s on this 2-core VM when it is not "
-          "throttled; rates scale inversely)")
-    print(f"{'test':58s} {'rate (wall)':>12s} {'':9s} {'rate (CPU)':>12s}")
+          f"{check_after:.3f} s after the runs ({QUIET_CHECK} s on this 2-core VM when it is "
+          "not throttled; rates scale inversely)")
+    print(f"{'test':58s} {'rate (wall)':>12s} {'':9s} {'rate (CPU)':>12s} "
+          f"{'CPU x check/' + str(QUIET_CHECK):>16s}")
     for name, rate, unit, cpu_rate in rows:
-        print(f"{name:58s} {rate:12,.0f} {unit:9s} {cpu_rate:12,.0f}")
+        print(f"{name:58s} {rate:12,.0f} {unit:9s} {cpu_rate:12,.0f} "
+              f"{cpu_rate * check / QUIET_CHECK:16,.0f}")
+    for name, target in TARGETS.items():
+        cpu_rate = next(r[3] for r in rows if r[0] == name)
+        quiet = cpu_rate * check / QUIET_CHECK
+        print(f"target (issue 13) {name.split(' (')[0]} >= {target:,.0f} on a quiet machine: "
+              f"{'met' if quiet >= target else 'NOT met'} (CPU rate {cpu_rate:,.0f} at machine "
+              f"check {check:.3f} s ~ {quiet:,.0f} at {QUIET_CHECK} s)")
     print(f"ratio ct EKF compiled / plain numpy loop      {ekf_rate / np_rate:8.0f}x")
     print(f"ratio ct UKF compiled / filterpy UKF loop      {ukf_rate / fp_ukf_rate:8.0f}x")
     print(f"second process: filter done {float(out.stdout.strip()):.2f} s after start of "
