@@ -6,7 +6,9 @@ accelerometer axis as the forward acceleration. Whether the configured axis can 
 seen in the log itself: at the start (a robot or car standing or driving steadily) the mean
 accelerometer reading is gravity, pointing up in the sensor frame. A yaw-rate axis more than
 45° from it is horizontal — the run would integrate a roll or pitch rate as the heading — and
-is refused; a forward axis more than 45° from horizontal likewise. Smaller tilts are reported
+is refused, and so is one pointing down (gravity on its minus side: it reads −ω, the heading
+would turn the wrong way); a forward axis more than 45° from horizontal likewise (its sign is
+not seen at rest). Smaller tilts are reported
 as warnings with what they do (yaw rate read as cos·ω, gravity's share in the forward axis).
 
 Per-sample GNSS noise: a fix stream may carry its own variances (components ``var_e``,
@@ -76,10 +78,20 @@ def check_mounting(uses: list[tuple[str, str, str, str, str]],
     for name, stream, comp, kind, where in uses:
         if stream.split("@")[0] not in ("acc", "gyr") or comp not in comps:
             continue
-        c = float(abs(g[comps.index(comp)]))
+        gc = float(g[comps.index(comp)])
+        c = abs(gc)
         tilt = float(np.degrees(np.arccos(min(1.0, c)))) if kind == "vertical" else \
             float(np.degrees(np.arcsin(min(1.0, c))))
         up = _axis_text(g, comps)
+        if kind == "vertical" and gc < 0.0 and tilt <= MAX_TILT_DEG:
+            # the axis points down: its rate is −ω about the world's up axis (heading mirrored)
+            raise ConfigError(
+                f"sensor {name!r}: {stream} {comp} points down in this log: the accelerometer "
+                f"sees gravity on {up} (mean of the first {GRAVITY_WINDOW_S:g} s: ({shown}) "
+                f"m/s²), so {stream} {comp} reads minus the yaw rate",
+                where=where,
+                hint=(f"flip the axes in the input mapping so that {up} becomes +z "
+                      f"(input.streams.{stream}.axes: [...])"))
         if tilt > MAX_TILT_DEG:
             what = "horizontal" if kind == "vertical" else "vertical"
             raise ConfigError(

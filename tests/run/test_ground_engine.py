@@ -40,6 +40,18 @@ def test_horizontal_yaw_axis_is_refused_and_tilts_are_reported() -> None:
     assert ground.check_mounting([("gyr", "gyr", "z", "vertical", "")], {}) == []
 
 
+def test_yaw_axis_pointing_down_is_refused() -> None:
+    """Gravity on −z (an IMU mounted z-down, e.g. FRD): gyr z reads −ω about the world's up
+    axis, so reading it as the yaw rate mirrors the heading; refused (was: no warning at all,
+    since only |g·z| was tested). z up stays silent."""
+    log = {"acc": _acc(np.array([0.0, 0.0, -9.81]))}
+    with pytest.raises(ConfigError, match=r"gyr z points down in this log.*gravity on -z") as e:
+        ground.check_mounting([("gyr", "gyr", "z", "vertical", "cfg.yaml:7")], log)
+    assert "cfg.yaml:7" in str(e.value)
+    log = {"acc": _acc(np.array([0.0, 0.0, 9.81]))}
+    assert ground.check_mounting([("gyr", "gyr", "z", "vertical", "")], log) == []
+
+
 def test_message_variances_and_groups() -> None:
     """Variances with type 0 (unknown) or non-positive values are unusable; equal rows form
     one group; more than MAX_GROUPS distinct values are binned to 5 % at their geometric
