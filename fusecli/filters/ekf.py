@@ -366,8 +366,9 @@ def inflate_measured(P: Array, He: Array, lam: float, P2: Array, both: bool) -> 
     position uncertain, not the wheel-radius scales or biases merely correlated with it:
     scaling P by λ (up to NIS/m ≈ 10³ after a long run) let the next fix rewrite those
     through their inflated correlations (radius scales driven negative on a real drive).
-    The same ΔP goes to ``P2`` when ``both`` (the smoother's stored prior). False when
-    ``S_d`` or ``S_p`` has a non-positive diagonal (nothing changed)."""
+    The same ΔP goes to ``P2`` when ``both`` (the smoother's stored prior). ``S_d⁻¹`` is the
+    pseudo-inverse when Hₑ's rows are dependent. False when ``S_d`` or ``S_p`` has a
+    non-positive diagonal (nothing changed)."""
     m = He.shape[0]
     n = P.shape[0]
     U = np.empty((n, m))
@@ -386,7 +387,20 @@ def inflate_measured(P: Array, He: Array, lam: float, P2: Array, both: bool) -> 
             b = 0.5 * (Sd[i, j] + Sd[j, i])
             Sd[i, j] = b
             Sd[j, i] = b
-    M = np.linalg.solve(Sd, U.T)  # (m, n)
+    # M = S_d⁺ U^T by the pseudo-inverse: S_d is singular when H's rows are dependent (four
+    # wheels at standstill with equal tracks: rank 2 of 4), where a solve raised LinAlgError
+    # out of the compiled loop; range(S_p) ⊆ range(S_d), so H ΔP Hᵀ = (λ−1) S_p still holds
+    ev, V = np.linalg.eigh(Sd)
+    emax = ev.max()
+    if not emax > 0.0:
+        return False
+    Sdi = np.zeros((m, m))
+    for k in range(m):
+        if ev[k] > 1e-12 * emax:
+            for i in range(m):
+                for j in range(m):
+                    Sdi[i, j] += V[i, k] * V[j, k] / ev[k]
+    M = Sdi @ U.T  # (m, n)
     SM = Sp @ M
     c = lam - 1.0
     for i in range(n):

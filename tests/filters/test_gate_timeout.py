@@ -47,3 +47,26 @@ def test_singular_measurement_changes_nothing() -> None:
     P1 = P.copy()
     assert not inflate_measured(P1, np.zeros((1, 3)), 5.0, P1, False)
     np.testing.assert_array_equal(P1, P)
+
+
+def test_dependent_measurement_rows_are_inflated_not_raised() -> None:
+    """Four wheels at standstill with equal front and rear tracks: H (4 × 10) has rank 2, so
+    S_d = H D Hᵀ is singular; a forced wheel update raised LinAlgError out of the compiled
+    loop. With the pseudo-inverse the innovation covariance is still λ·S_p, only v and ω
+    grow."""
+    from fusecli.models.sensors.vehicle import four_wheels_H
+
+    x = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0])
+    H = four_wheels_H(x, np.array([2, 4, 6, 7, 8, 9]), np.array([1.62, 1.62, 2.84, 0.31]))
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(10, 10))
+    P = 0.01 * A @ A.T + np.diag([1.0, 1.0, 0.1, 0.01, 0.01, 1e-6, 1e-4, 1e-4, 1e-4, 1e-4])
+    lam = 50.0
+    P1 = P.copy()
+    assert inflate_measured(P1, H, lam, P1, False)
+    Sp = H @ P @ H.T
+    np.testing.assert_allclose(H @ P1 @ H.T, lam * Sp, rtol=1e-9, atol=1e-12 * np.abs(Sp).max())
+    d = P1 - P
+    assert np.linalg.eigvalsh(d).min() > -1e-9
+    seen = [2, 4]  # v, omega: the only states the standstill rows depend on
+    assert not np.delete(np.delete(d, seen, 0), seen, 1).any()
