@@ -210,33 +210,46 @@ _Q_ENU_TO_NED = np.array([0.0, np.sqrt(0.5), np.sqrt(0.5), 0.0])
 def to_ned(result: RunResult) -> RunResult:
     """The result with world-frame positions and attitudes expressed in NED instead of ENU.
 
-    Positions p_ned = C p_enu; body-to-world attitudes q_ned = q_c ⊗ q_enu (the body frame
-    stays the sensor's); the corresponding state columns and their std are rewritten.
+    World-frame positions, velocities and accelerations v_ned = C v_enu (planar pairs: x and y
+    swapped; so are the attitude engine's tilt σ about world x and y); body-to-world attitudes
+    q_ned = q_c ⊗ q_enu (the body frame stays the sensor's); the corresponding state columns,
+    their std and the forward filter's states (``filtered_x``) are rewritten.
     """
     import dataclasses
 
     from fusecli.evaluate import quat_multiply
 
     x, std = result.x.copy(), result.std.copy()
+    fx = None if result.filtered_x is None else np.array(result.filtered_x, dtype=float)
     names = result.state_names
     pos = None if result.position is None else result.position @ _ENU_TO_NED.T
     quat = None
     if result.quaternion is not None:
         quat = quat_multiply(np.tile(_Q_ENU_TO_NED, (result.n, 1)), result.quaternion)
-    for cols in (("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y")):
-        if all(c in names for c in cols):
-            idx = [names.index(c) for c in cols]
-            if len(idx) == 3:
-                x[:, idx] = x[:, idx] @ _ENU_TO_NED.T
-                std[:, idx] = np.abs(std[:, idx] @ _ENU_TO_NED.T)
-            else:
-                x[:, idx] = x[:, idx[::-1]]
-                std[:, idx] = std[:, idx[::-1]]
-            break
+    # world-frame vectors: position, velocity, acceleration (each its first matching set)
+    for family in ((("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y")),
+                   (("vx", "vy", "vz"), ("vx", "vy")), (("ax", "ay", "az"), ("ax", "ay"))):
+        for cols in family:
+            if all(c in names for c in cols):
+                idx = [names.index(c) for c in cols]
+                for a in (x, fx):
+                    if a is not None:
+                        a[:, idx] = (a[:, idx] @ _ENU_TO_NED.T if len(idx) == 3
+                                     else a[:, idx[::-1]])
+                std[:, idx] = (np.abs(std[:, idx] @ _ENU_TO_NED.T) if len(idx) == 3
+                               else std[:, idx[::-1]])
+                break
+    extra = dict(result.extra)
+    if "std_tilt_x" in extra and "std_tilt_y" in extra:  # world x/y axes swap (east/north)
+        extra["std_tilt_x"], extra["std_tilt_y"] = extra["std_tilt_y"], extra["std_tilt_x"]
     q_cols = ("qw", "qx", "qy", "qz")
     if quat is not None and all(c in names for c in q_cols):
-        x[:, [names.index(c) for c in q_cols]] = quat
-    result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat)
+        qi = [names.index(c) for c in q_cols]
+        x[:, qi] = quat
+        if fx is not None:
+            fx[:, qi] = quat_multiply(np.tile(_Q_ENU_TO_NED, (len(fx), 1)), fx[:, qi])
+    result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat,
+                                 extra=extra, filtered_x=fx)
     result.report["frame"] = "NED"
     return result
 
