@@ -23,6 +23,10 @@ DATA = REPO.parent / "shared" / "data" / "audi_odometry" / "drive1.csv"
 NOMINAL_RADIUS = 0.31
 REAR_TRACK = 1.62
 MARKS_S = (0.0, 20.0, 40.0, 60.0)
+#: the logger's GNSS latency on this drive (a fix stamped t is the position at t − 0.75 s:
+#: lag scan against the smoothed wheel track, configs/vehicle.yaml); the held-back fixes are
+#: compared with the estimate at that instant, whatever latency the config under test assumes
+GNSS_LATENCY_S = 0.75
 
 
 def _dead_reckoning(t: np.ndarray, rl: np.ndarray, rr: np.ndarray, p0: np.ndarray,
@@ -37,8 +41,10 @@ def _dead_reckoning(t: np.ndarray, rl: np.ndarray, rr: np.ndarray, p0: np.ndarra
 
 
 def outage_errors(fraction: float = 0.6, smoother: str = "none",
-                  config: Path | None = None, overrides: tuple[str, ...] = ()) -> dict:
-    """Run a vehicle config with GNSS cut at ``fraction``; errors against the held-back fixes."""
+                  config: Path | None = None, overrides: tuple[str, ...] = (),
+                  latency_s: float = GNSS_LATENCY_S) -> dict:
+    """Run a vehicle config with GNSS cut at ``fraction``; errors against the held-back fixes
+    (each at its stamp less the GNSS latency ``latency_s``)."""
     from fusecli.config import load_config
     from fusecli.io import read_log
     from fusecli.io.csv_writer import write_canonical_csv
@@ -60,7 +66,9 @@ def outage_errors(fraction: float = 0.6, smoother: str = "none",
     ref = res.report["enu_reference"]
     enu = LocalENU(ref["lat_deg"], ref["lon_deg"], ref["alt_m"]).to_enu(
         held.column("lat"), held.column("lon"), np.zeros(len(held)))[:, :2]
-    est = np.column_stack([np.interp(held.t_ns, res.t_ns, res.position[:, j]) for j in (0, 1)])
+    # a fix stamped t describes t − τ: compare there (at t the along-track error gains v·τ)
+    t_fix = held.t_ns - round(latency_s * 1e9)
+    est = np.column_stack([np.interp(t_fix, res.t_ns, res.position[:, j]) for j in (0, 1)])
     err = np.linalg.norm(est - enu, axis=1)
     # distance driven in the outage and dead reckoning from the filter's state at the cut
     wheels = log["wheels"].between(t_cut, t1 + 1)
@@ -72,7 +80,7 @@ def outage_errors(fraction: float = 0.6, smoother: str = "none",
     h_col = res.column("h")
     dr = _dead_reckoning(tw, wheels.column("rl"), wheels.column("rr"), res.position[k, :2],
                          float(h_col[k]))
-    dr_at = np.column_stack([np.interp(held.t_ns, wheels.t_ns, dr[:, j]) for j in (0, 1)])
+    dr_at = np.column_stack([np.interp(t_fix, wheels.t_ns, dr[:, j]) for j in (0, 1)])
     err_dr = np.linalg.norm(dr_at - enu, axis=1)
     th = (held.t_ns - t_cut) * 1e-9
     out = {"outage_s": (t1 - t_cut) * 1e-9, "distance_m": float(dist[-1]),
@@ -101,11 +109,14 @@ def main() -> None:
                     help="GNSS kept for this fraction of the drive (several: one run each)")
     ap.add_argument("--config", type=Path, default=None)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--gnss-latency", type=float, default=GNSS_LATENCY_S,
+                    help="age of a held-back fix at its stamp [s] (the reference's instant)")
     args = ap.parse_args()
     name = (args.config or Path("configs/vehicle.yaml")).name
     ends = []
     for fraction in args.fraction:
-        r = outage_errors(fraction, config=args.config, overrides=tuple(args.overrides))
+        r = outage_errors(fraction, config=args.config, overrides=tuple(args.overrides),
+                          latency_s=args.gnss_latency)
         _print(name, fraction, r)
         e, d, _ = list(r["marks"].values())[-1]
         ends.append(100 * e / d)
