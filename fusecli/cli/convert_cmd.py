@@ -20,6 +20,7 @@ from fusecli.log import SensorLog
 
 if TYPE_CHECKING:
     from fusecli.calibration.result import Calibration
+    from fusecli.results import RunResult
 
 
 @click.command("convert")
@@ -126,8 +127,27 @@ def _trajectory_mcap(traj: object, logs: tuple[str, ...], output: str) -> None:
             ref = json.loads(report.read_text()).get("enu_reference")
         except (OSError, ValueError, AttributeError):
             ref = None
+    if logs and logs[0] != "-":
+        from fusecli.cli.evaluate_cmd import declared_frame
+
+        if declared_frame(logs[0]) == "NED":  # output.frame NED: MCAP is ENU (REP 103)
+            traj = _ned_to_enu(traj)  # type: ignore[arg-type]
     with atomic_path(output) as tmp:
         write_trajectory_mcap(traj, tmp, rate_hz=None, enu_reference=ref)  # type: ignore[arg-type]
+
+
+def _ned_to_enu(traj: RunResult) -> RunResult:
+    """A trajectory of a NED run (``output.frame: NED``) in ENU: positions, velocities and
+    ``qw…qz`` turned back (the NED↔ENU change is its own inverse); a quaternion built from an
+    ENU heading state (planar models, whose heading column stays ENU) is kept."""
+    import dataclasses
+
+    from fusecli.pipeline import to_ned
+
+    out = to_ned(traj)
+    if not all(c in traj.state_names for c in ("qw", "qx", "qy", "qz")):
+        out = dataclasses.replace(out, quaternion=traj.quaternion)
+    return out
 
 
 def _tum_mcap(logs: tuple[str, ...], output: str) -> None:

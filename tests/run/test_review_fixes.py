@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from fusecli.pipeline import to_ned
 from fusecli.results import RunResult
+from tests.helpers import run_cli
 
 
 def _result(names: tuple[str, ...], x: np.ndarray, **kw: object) -> RunResult:
@@ -37,3 +42,40 @@ def test_ned_output_planar_velocity_pair_and_tilt_sigmas_swap() -> None:
     np.testing.assert_array_equal(out.x[:, 4], x[:, 4])
     np.testing.assert_array_equal(out.extra["std_tilt_x"], [2.0, 2.0])
     np.testing.assert_array_equal(out.extra["std_tilt_y"], [1.0, 1.0])
+
+
+def _odom(path: Path) -> list:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with path.open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        return [d for _, ch, _, d in reader.iter_decoded_messages() if ch.topic == "/fuse/odom"]
+
+
+@pytest.mark.parametrize("frame", ["ENU", "NED"])
+def test_convert_of_a_ned_trajectory_writes_enu_mcap(tmp_path: Path, frame: str) -> None:
+    # a trajectory.csv of an output.frame NED run: trajectory.mcap's frame is ENU (REP 103)
+    from scipy.spatial.transform import Rotation
+
+    enu = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    q_enu = Rotation.from_euler("xz", [[10.0, 30.0], [-20.0, 60.0]], degrees=True)
+    pos, rot = enu, q_enu
+    if frame == "NED":
+        c = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+        pos, rot = enu @ c.T, Rotation.from_matrix(c) * q_enu
+    xyzw = rot.as_quat()
+    rows = ["t,px,py,pz,qw,qx,qy,qz"] + [
+        ",".join(str(v) for v in (i * 0.1, *pos[i], xyzw[i, 3], *xyzw[i, :3])) for i in range(2)]
+    (tmp_path / "trajectory.csv").write_text("\n".join(rows) + "\n")
+    (tmp_path / "report.json").write_text(json.dumps({"frame": frame}))
+    out = tmp_path / "x.mcap"
+    r = run_cli(["convert", str(tmp_path / "trajectory.csv"), "-o", str(out), "-q"])
+    assert r.code == 0, r.err
+    msgs = _odom(out)
+    got = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z]
+                    for m in msgs])
+    np.testing.assert_allclose(got, enu, atol=1e-12)
+    o = [m.pose.pose.orientation for m in msgs]
+    got_rot = Rotation.from_quat([[q.x, q.y, q.z, q.w] for q in o])
+    np.testing.assert_allclose((got_rot * q_enu.inv()).magnitude(), 0.0, atol=1e-9)
