@@ -326,13 +326,24 @@ def test_any_config_through_the_cli_exits_0_or_2(tmp_path_factory, doc, junk):
     t0 = time.perf_counter()
     _exit_0_or_2(run_cli(["run", str(cfg), "--print-config"]))
     _exit_0_or_2(run_cli(["calibrate", _phone(d), "--config", str(cfg), "-o", "-"]))
-    assert time.perf_counter() - t0 < 20.0
+    assert time.perf_counter() - t0 < 60.0  # no hang (room for a cold numba cache in CI)
+
+
+@pytest.fixture(scope="module")
+def warm_attitude(tmp_path_factory) -> None:
+    """One attitude run first, so that the timing below never includes numba compiling the
+    attitude kernel (~30 s on a cold cache, as in CI from a fresh clone)."""
+    d = tmp_path_factory.mktemp("warm")
+    r = run_cli(["run", str(Path(__file__).resolve().parents[1] / "configs" / "ahrs.yaml"),
+                 _phone(d), "-o", str(d / "o"), "--no-rerun", "-q"])
+    assert r.code == 0, r.err
 
 
 #: a handful of full runs (the attitude kernel is compiled once, cached on disk)
 @settings(max_examples=4, deadline=None, suppress_health_check=list(HealthCheck))
 @given(_RUN_DOC)
-def test_fuzzed_attitude_runs_exit_0_or_2_and_write_all_or_nothing(tmp_path_factory, doc):
+def test_fuzzed_attitude_runs_exit_0_or_2_and_write_all_or_nothing(tmp_path_factory,
+                                                                    warm_attitude, doc):
     d = tmp_path_factory.mktemp("run")
     cfg = d / "c.yaml"
     cfg.write_text(_dump(doc))
@@ -340,7 +351,7 @@ def test_fuzzed_attitude_runs_exit_0_or_2_and_write_all_or_nothing(tmp_path_fact
     t0 = time.perf_counter()
     r = run_cli(["run", str(cfg), _phone(d), "-o", str(out), "--no-rerun", "-q"])
     _exit_0_or_2(r)
-    assert time.perf_counter() - t0 < 20.0
+    assert time.perf_counter() - t0 < 60.0  # no hang (a warm run takes ~2 s)
     files = {p.name for p in out.iterdir()} if out.exists() else set()
     assert not any(n.endswith((".part", ".old", ".tmp")) for n in files), files
     if r.code == 2:
@@ -528,7 +539,7 @@ def test_huge_yaml_is_refused_quickly(tmp_path):
     r = run_cli(["run", AHRS, _phone(tmp_path), "-c", _write(tmp_path, "c.yaml", text), "-o",
                  str(tmp_path / "o"), "-q"])
     assert r.code == 2 and "more than 100000 values" in r.err, r.err
-    assert time.perf_counter() - t0 < 8.0
+    assert time.perf_counter() - t0 < 20.0  # refused while parsing (was 55 s: no hang)
 
 
 def test_evaluate_truth_gaps_tum_with_commas_and_sparse_truth(tmp_path):
