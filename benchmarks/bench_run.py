@@ -5,7 +5,9 @@ Simulates 1 h of a 400 Hz IMU + 50 Hz magnetometer as a canonical CSV (1.44 M ro
 calibration, filter, smoother, all output files) and prints the wall time, the peak RSS (of
 that process alone, from ``wait4``) and the per-stage timings of report.json. Configs: ahrs
 (the attitude engine) and rigid_body (the 22-state generic EKF with the RTS smoother).
-Targets: ahrs ≤ 15 s wall and ≤ 1.2 GB peak RSS, rigid_body + RTS ≤ 2 GB (issue 13).
+Targets: ahrs ≤ 15 s wall and ≤ 1.2 GB peak RSS, rigid_body + RTS ≤ 2 GB (issue 13). Beside
+ahrs it runs the peer a user would write without fuse — pandas.read_csv, VQF's offline
+filter (9D), DataFrame.to_csv of the quaternions — and prints the ratio of the wall times.
 
 ``--chunking`` measures instead, in one process, what running the generic filter's compiled
 loop in chunks (so that it can report progress) costs against one call over the whole log:
@@ -150,8 +152,39 @@ def chunking_cost_attitude(log: Path, repeat: int) -> None:
           f" % CPU (best of {3 * repeat}; medians {100 * med:+.1f} %; target ≤ 3 %)")
 
 
+#: the peer of the ahrs run: what a user writes without fuse (pandas, offline VQF, to_csv)
+PEER_SCRIPT = """
+import sys, numpy as np, pandas as pd
+from vqf import offlineVQF
+d = pd.read_csv(sys.argv[1])
+t = d["t"].to_numpy()
+ts = float(np.median(np.diff(t)))
+acc = np.ascontiguousarray(d[["acc_x", "acc_y", "acc_z"]].to_numpy())
+gyr = np.ascontiguousarray(d[["gyr_x", "gyr_y", "gyr_z"]].to_numpy())
+mag = d[["mag_x", "mag_y", "mag_z"]].ffill().bfill().to_numpy()
+q = offlineVQF(gyr, acc, np.ascontiguousarray(mag), ts, {})["quat9D"]
+pd.DataFrame({"t": t, "qw": q[:, 0], "qx": q[:, 1], "qy": q[:, 2], "qz": q[:, 3]}).to_csv(
+    sys.argv[2], index=False)
+"""
+
+
+def run_peer(log: Path, out: Path) -> float | None:
+    """Wall time of the pandas + offline VQF + to_csv script on the log (None: no vqf)."""
+    try:
+        import vqf  # noqa: F401
+    except ImportError:
+        print("peer (pandas + offline VQF + to_csv): vqf not installed (pip install vqf)")
+        return None
+    wall, peak_mb, code = measured([sys.executable, "-c", PEER_SCRIPT, str(log), str(out)])
+    if code:
+        raise SystemExit(f"the peer script failed (exit {code})")
+    print(f"peer script (pandas.read_csv + offline VQF 9D + DataFrame.to_csv): {wall:.2f} s "
+          f"wall, peak RSS {peak_mb:.0f} MB")
+    return wall
+
+
 def run_config(config: str, log: Path, out: Path, warm: Path, sets: list[str],
-               estimate_only: bool) -> None:
+               estimate_only: bool) -> float:
     """Measure one ``fuse run`` of a config in a fresh process and print its numbers."""
     # warm the numba cache once (a user's second run), then measure a fresh process
     subprocess.run([sys.executable, "-m", "fusecli", "run", config,
@@ -182,6 +215,7 @@ def run_config(config: str, log: Path, out: Path, warm: Path, sets: list[str],
     for p in sorted(out.iterdir()):
         if p.is_file():
             print(f"  {p.name}: {p.stat().st_size / 1e6:.1f} MB")
+    return wall
 
 
 def main() -> None:
@@ -201,6 +235,8 @@ def main() -> None:
                     help="Measure the cost of the chunked generic loop instead (one process).")
     ap.add_argument("--repeat", type=int, default=3,
                     help="Passes per mode for --chunking (ahrs: three times as many).")
+    ap.add_argument("--no-peer", action="store_true",
+                    help="Skip the pandas + offline VQF script run beside ahrs.yaml.")
     args = ap.parse_args()
     configs = args.config or [str(REPO / "configs" / c) for c in DEFAULT_CONFIGS]
     with tempfile.TemporaryDirectory() as tmp:
@@ -217,9 +253,16 @@ def main() -> None:
             chunking_cost(log, args.config[0] if args.config else
                           str(REPO / "configs" / "rigid_body.yaml"), args.repeat)
             return
+        walls = {}
         for config in configs:
-            run_config(config, log, work / f"out_{Path(config).stem}",
-                       work / f"warm_{Path(config).stem}", args.set, args.estimate_only)
+            walls[Path(config).name] = run_config(
+                config, log, work / f"out_{Path(config).stem}", work / f"warm_{Path(config).stem}",
+                args.set, args.estimate_only)
+        if "ahrs.yaml" in walls and not args.no_peer:
+            peer = run_peer(log, work / "peer_quat.csv")
+            if peer:
+                print(f"ratio fuse run ahrs.yaml (all outputs) / peer script: "
+                      f"{walls['ahrs.yaml'] / peer:.2f} (< 1: fuse is faster)")
 
 
 if __name__ == "__main__":
