@@ -213,11 +213,13 @@ def to_ned(result: RunResult) -> RunResult:
     World-frame positions, velocities and accelerations v_ned = C v_enu (planar pairs: x and y
     swapped; so are the attitude engine's tilt σ about world x and y); body-to-world attitudes
     q_ned = q_c ⊗ q_enu (the body frame stays the sensor's); the corresponding state columns,
-    their std and the forward filter's states (``filtered_x``) are rewritten.
+    their std, the forward filter's states (``filtered_x``) and the log's reference
+    orientation/position (``truth``, e.g. a phone's ORI) are rewritten.
     """
     import dataclasses
 
     from fusecli.evaluate import quat_multiply
+    from fusecli.io.series import is_position_truth
 
     x, std = result.x.copy(), result.std.copy()
     fx = None if result.filtered_x is None else np.array(result.filtered_x, dtype=float)
@@ -242,6 +244,14 @@ def to_ned(result: RunResult) -> RunResult:
     extra = dict(result.extra)
     if "std_tilt_x" in extra and "std_tilt_y" in extra:  # world x/y axes swap (east/north)
         extra["std_tilt_x"], extra["std_tilt_y"] = extra["std_tilt_y"], extra["std_tilt_x"]
+    truth = {}
+    for name, (t, v) in result.truth.items():  # the log's references, shown beside the estimate
+        v = np.asarray(v, np.float64).reshape(len(t), -1)
+        if v.shape[1] == 4 and not is_position_truth(name, v):
+            v = quat_multiply(np.tile(_Q_ENU_TO_NED, (len(v), 1)), v)
+        elif is_position_truth(name, v):
+            v = v @ _ENU_TO_NED.T
+        truth[name] = (t, v)
     q_cols = ("qw", "qx", "qy", "qz")
     if quat is not None and all(c in names for c in q_cols):
         qi = [names.index(c) for c in q_cols]
@@ -249,7 +259,7 @@ def to_ned(result: RunResult) -> RunResult:
         if fx is not None:
             fx[:, qi] = quat_multiply(np.tile(_Q_ENU_TO_NED, (len(fx), 1)), fx[:, qi])
     result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat,
-                                 extra=extra, filtered_x=fx)
+                                 extra=extra, filtered_x=fx, truth=truth)
     result.report["frame"] = "NED"
     return result
 

@@ -79,3 +79,14 @@ def test_convert_of_a_ned_trajectory_writes_enu_mcap(tmp_path: Path, frame: str)
     o = [m.pose.pose.orientation for m in msgs]
     got_rot = Rotation.from_quat([[q.x, q.y, q.z, q.w] for q in o])
     np.testing.assert_allclose((got_rot * q_enu.inv()).magnitude(), 0.0, atol=1e-9)
+
+
+def test_ned_output_turns_the_logs_reference_orientation_like_the_estimate() -> None:
+    # report.html / recording.rrd draw a phone's ORI beside the estimate: same world frame
+    q = np.array([[0.9, 0.1, -0.3, 0.2], [0.5, 0.5, 0.5, 0.5]])
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    names = ("qw", "qx", "qy", "qz")
+    t = np.array([0, 10_000_000], np.int64)
+    out = to_ned(_result(names, q.copy(), quaternion=q.copy(), truth={"ori": (t, q.copy())}))
+    np.testing.assert_allclose(out.truth["ori"][1], out.quaternion, atol=1e-15)
+    assert not np.allclose(out.truth["ori"][1], q)
