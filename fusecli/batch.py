@@ -32,6 +32,8 @@ from fusecli.errors import FuseError, InputError
 #: a file named like this beside a log is its ground truth (scored as ``fuse evaluate``)
 TRUTH_SUFFIX = ".truth.csv"
 _GLOB_CHARS = set("*?[")
+#: = fusecli.io.rerun_writer.OFF_VALUES (not imported here: that module loads the Rerun SDK)
+_RERUN_OFF = frozenset({"off", "0", "false", "no"})
 
 
 @dataclass
@@ -159,10 +161,22 @@ def is_up_to_date(job: Job) -> bool:
             if (out / name).stat().st_size != info.get("bytes"):
                 return False
         written = (out / MANIFEST).stat().st_mtime
-        newest_input = max(Path(p).stat().st_mtime for p in job.inputs)
+        newest_input = max(_newest_mtime(Path(p)) for p in job.inputs)
     except (OSError, TypeError, ValueError):
         return False
     return written > newest_input
+
+
+def _newest_mtime(path: Path) -> float:
+    """The modification time of a file, or of the newest file in a folder (a rosbag2 bag, a
+    folder of per-sensor files: a file rewritten in place does not touch its folder's)."""
+    newest = path.stat().st_mtime
+    if path.is_dir():
+        for q in path.iterdir():
+            with contextlib.suppress(OSError):
+                if q.is_file():
+                    newest = max(newest, q.stat().st_mtime)
+    return newest
 
 
 def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
@@ -170,6 +184,9 @@ def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
               calibration: str | None = None, rerun: bool = True,
               force: bool = False) -> tuple[list[Job], list[str]]:
     """The jobs of a batch (and notes for the user), up-to-date ones marked."""
+    # RERUN=off writes no recording: recorded as --no-rerun, so that a later batch without it
+    # does not take the folder (no recording.rrd) for up to date
+    rerun = rerun and os.environ.get("RERUN", "").strip().lower() not in _RERUN_OFF
     logs, notes = expand_logs(patterns, outroot)
     if not logs:
         raise InputError("no log to process" + (f" ({'; '.join(notes)})" if notes else ""),

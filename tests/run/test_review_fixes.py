@@ -90,3 +90,47 @@ def test_ned_output_turns_the_logs_reference_orientation_like_the_estimate() -> 
     out = to_ned(_result(names, q.copy(), quaternion=q.copy(), truth={"ori": (t, q.copy())}))
     np.testing.assert_allclose(out.truth["ori"][1], out.quaternion, atol=1e-15)
     assert not np.allclose(out.truth["ori"][1], q)
+
+
+def _fake_done(job: object, out: Path) -> None:
+    """An output folder holding a complete run of the job (manifest + report.json)."""
+    out.mkdir(parents=True)
+    (out / "report.json").write_text("{}")
+    (out / "manifest.json").write_text(json.dumps({
+        "fuse_manifest": 1, "run": "r", "files": {"report.json": {"run": "r", "bytes": 2}},
+        "command": job.command}))  # type: ignore[attr-defined]
+
+
+def test_batch_redoes_a_folder_log_whose_file_changed_in_place(tmp_path: Path) -> None:
+    import os
+
+    from fusecli import batch
+
+    log = tmp_path / "logs" / "bag"
+    log.mkdir(parents=True)
+    (log / "metadata.yaml").write_text("x")
+    (log / "data.mcap").write_bytes(b"x")
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("x")
+    (job,), _ = batch.plan_jobs(str(cfg), [str(log)], str(tmp_path / "out"))
+    _fake_done(job, Path(job.outdir))
+    for p in (cfg, log, log / "metadata.yaml", log / "data.mcap"):
+        os.utime(p, (1000, 1000))
+    os.utime(Path(job.outdir) / "manifest.json", (2000, 2000))
+    assert batch.is_up_to_date(job)
+    os.utime(log / "data.mcap", (3000, 3000))  # rewritten in place: the folder's time stays
+    assert not batch.is_up_to_date(job)
+
+
+def test_batch_under_rerun_off_records_no_rerun(tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    from fusecli import batch
+
+    log = tmp_path / "a.csv"
+    log.write_text("t\n")
+    monkeypatch.setenv("RERUN", "off")
+    (job,), _ = batch.plan_jobs("c.yaml", [str(log)], str(tmp_path / "out"))
+    assert not job.rerun and job.command.endswith("--no-rerun")
+    monkeypatch.setenv("RERUN", "on")
+    (job2,), _ = batch.plan_jobs("c.yaml", [str(log)], str(tmp_path / "out"))
+    assert job2.rerun and job2.command != job.command  # so RERUN=off outputs are not reused
