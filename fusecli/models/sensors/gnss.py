@@ -76,22 +76,6 @@ class LocalENU:
         lat0, lon0 = np.deg2rad(self.lat0_deg), np.deg2rad(self.lon0_deg)
         return lla_to_ecef(lat0, lon0, self.alt0), enu_rotation(lat0, lon0)
 
-    def _param_vector(self) -> Array:
-        return np.array([float(self.params.latency), float(len(self.meas_names))])
-
-    def indices(self, state_names: tuple[str, ...] | list[str]) -> Array:
-        """As the base; with a latency the state must also have a velocity (v, h or vx, vy)."""
-        idx = super().indices(state_names)
-        if self.params.latency > 0 and state_names != self.required_states + \
-                self.optional_states:
-            names = set(state_names)
-            if not ({"v", "h"} <= names or {"vx", "vy"} <= names):
-                raise ModelError(
-                    f"sensor '{self.name}': latency {self.params.latency} s needs the velocity "
-                    f"(states v, h or vx, vy); the motion model has {', '.join(state_names)}",
-                    where=self.where, hint="set latency: 0 or choose a model with a velocity")
-        return idx
-
     def to_enu(self, lat_deg: Array, lon_deg: Array, alt: Array) -> Array:
         """Geodetic [deg, deg, m] → ENU (…, 3) [m] relative to the reference point."""
         e0, R = self._ref()
