@@ -7,7 +7,7 @@
     res = fusecli.run("configs/ahrs.yaml", "sample_logs/phone.csv", filter__smoother="none")
     res.trajectory            # pandas DataFrame: t (s), the states, std_<state> (as trajectory.csv)
     res.report["sensors"]     # the dict written as report.json
-    res.write("out/")         # trajectory.csv, trajectory.tum, report.json, recording.rrd
+    res.write("out/")         # the files of fuse run -o out/ (trajectory.*, report.*, .rrd)
 
 ``config`` is a path, YAML text, a dict of sections, or a loaded ``fusecli.config.Config``;
 ``log`` a path, a list of paths (merged into one log, as ``fuse run`` does), a pandas DataFrame
@@ -246,12 +246,18 @@ class Result:
 
     @property
     def trajectory(self) -> pd.DataFrame:
-        """The trajectory as trajectory.csv holds it: ``t`` (s), states, ``std_<state>``."""
+        """The trajectory as trajectory.csv holds it: ``t`` (s), ``t_ns`` (exact int64
+        stamps, for logs with epoch stamps, as in the file), states, ``std_<state>``."""
         if self._frame is None:
+            import numpy as np
             import pandas as pd
+
+            from fusecli.io.trajectory import time_columns
 
             out = self.output
             cols: dict[str, Any] = {"t": out.t_ns * 1e-9}
+            if "t_ns" in time_columns(out):
+                cols["t_ns"] = np.asarray(out.t_ns, np.int64)
             for j, name in enumerate(out.state_names):
                 cols[name] = out.x[:, j]
             for j, name in enumerate(out.state_names):
@@ -267,7 +273,8 @@ class Result:
 
     def write(self, outdir: str | Path, *, rerun: bool = True, say: Say = _quiet,
               command: str | None = None) -> dict[str, str]:
-        """Write trajectory.csv, trajectory.tum, report.json, recording.rrd (all or none).
+        """Write the files of ``fuse run -o outdir`` (trajectory.csv/.tum/.mcap, report.json/.html,
+        recording.rrd as the config's ``output`` says, and manifest.json), all or none.
 
         Refuses an output folder that is a file or would replace one of the inputs; returns
         {what: path} of the files written (and the manifest).

@@ -134,3 +134,19 @@ def test_batch_under_rerun_off_records_no_rerun(tmp_path: Path,
     monkeypatch.setenv("RERUN", "on")
     (job2,), _ = batch.plan_jobs("c.yaml", [str(log)], str(tmp_path / "out"))
     assert job2.rerun and job2.command != job.command  # so RERUN=off outputs are not reused
+
+
+def test_api_trajectory_has_t_ns_for_epoch_stamps_like_the_csv(tmp_path: Path) -> None:
+    import pandas as pd
+
+    from fusecli.api import Result, as_config
+    from fusecli.io.trajectory import write_trajectory_csv
+    from tests.conftest import REPO
+
+    t = 1_432_235_497_988_949_113 + np.arange(3, dtype=np.int64) * 33_333_337
+    rr = RunResult(t_ns=t, state_names=("px", "py"), x=np.ones((3, 2)), std=np.ones((3, 2)))
+    res = Result(result=rr, config=as_config(REPO / "configs/tracking_cv.yaml"))
+    write_trajectory_csv(rr, tmp_path / "trajectory.csv")
+    csv = pd.read_csv(tmp_path / "trajectory.csv")
+    assert list(res.trajectory.columns) == list(csv.columns)
+    assert res.trajectory["t_ns"].tolist() == t.tolist() == csv["t_ns"].tolist()
