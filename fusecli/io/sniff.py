@@ -204,10 +204,34 @@ def bag_folder(path: Path) -> tuple[str, list[Path]] | None:
         return None
     storage = "sqlite3" if "storage_identifier: sqlite3" in text else (
         "mcap" if "storage_identifier: mcap" in text else "")
-    files = sorted([*path.glob("*.mcap"), *path.glob("*.db3")])
+    listed = _listed_files(path, text)
+    files = listed if listed else sorted([*path.glob("*.mcap"), *path.glob("*.db3")])
     if not storage:
         storage = "mcap" if files and all(f.suffix == ".mcap" for f in files) else "sqlite3"
     return storage, files
+
+
+def _listed_files(path: Path, text: str) -> list[Path]:
+    """The .mcap/.db3 files metadata.yaml lists (``relative_file_paths``) that are there: only
+    they are the bag (another .mcap beside them, e.g. a trajectory.mcap written into the
+    folder, is not), or [] when it lists none."""
+    import yaml
+
+    try:
+        info = (yaml.safe_load(text) or {}).get("rosbag2_bagfile_information") or {}
+        rel = info.get("relative_file_paths") or []
+    except (yaml.YAMLError, AttributeError):
+        return []
+    if not isinstance(rel, list):
+        return []
+    out = []
+    for r in rel:
+        f = path / str(r)
+        if not f.is_file():  # early rosbag2 wrote the paths with the bag's own folder first
+            f = path / Path(str(r)).name
+        if f.suffix in (".mcap", ".db3") and f.is_file() and f not in out:
+            out.append(f)
+    return out
 
 
 def bag_folder_files(path: Path) -> list[Path] | None:

@@ -150,3 +150,21 @@ def test_api_trajectory_has_t_ns_for_epoch_stamps_like_the_csv(tmp_path: Path) -
     csv = pd.read_csv(tmp_path / "trajectory.csv")
     assert list(res.trajectory.columns) == list(csv.columns)
     assert res.trajectory["t_ns"].tolist() == t.tolist() == csv["t_ns"].tolist()
+
+
+def test_a_bag_folder_is_the_files_its_metadata_lists(tmp_path: Path) -> None:
+    # `fuse run CFG bag/ -o bag/` (or fuse batch … -o PARENT) puts trajectory.mcap beside the
+    # bag's own .mcap: the bag must still read as the recording, not as fuse's output
+    from fusecli.io import read_log
+    from fusecli.io.sniff import bag_folder
+    from fusecli.io.trajectory_mcap import write_trajectory_mcap
+    from tests.io._mcap_fixtures import write_imu_only
+
+    w = write_imu_only(tmp_path / "bag", 50)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    rr = RunResult(t_ns=np.arange(3, dtype=np.int64), state_names=("qw", "qx", "qy", "qz"),
+                   x=q, std=np.ones((3, 4)), quaternion=q)
+    write_trajectory_mcap(rr, tmp_path / "bag" / "a_trajectory.mcap")  # sorts first
+    assert bag_folder(tmp_path / "bag") == ("mcap", [tmp_path / "bag" / "bag.mcap"])
+    log = read_log(tmp_path / "bag")
+    np.testing.assert_allclose(log["acc"].values, w.values["acc"])
