@@ -203,6 +203,10 @@ def plan_jobs(config: str, patterns: Sequence[str], outroot: str, *,
                   config=os.path.abspath(config), overrides=tuple(overrides),
                   mapping=absolute(mapping), calibration=absolute(calibration), rerun=rerun,
                   truth=absolute(truth_beside(log)), shown=log)
+        if os.path.isdir(job.log) and os.path.realpath(job.outdir) == os.path.realpath(job.log):
+            raise InputError(f"the output folder of {log} would be that bag folder itself "
+                             "(OUTROOT is the folder holding the logs)", where="-o/--output",
+                             hint="choose an OUTROOT outside the logs' folder, e.g. -o results/")
         job.up_to_date = not force and is_up_to_date(job)
         jobs.append(job)
     return jobs, notes

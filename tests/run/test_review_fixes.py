@@ -168,3 +168,17 @@ def test_a_bag_folder_is_the_files_its_metadata_lists(tmp_path: Path) -> None:
     assert bag_folder(tmp_path / "bag") == ("mcap", [tmp_path / "bag" / "bag.mcap"])
     log = read_log(tmp_path / "bag")
     np.testing.assert_allclose(log["acc"].values, w.values["acc"])
+
+
+def test_batch_refuses_to_write_into_a_bag_folder_log(tmp_path: Path) -> None:
+    # OUTROOT = the folder holding a bag: OUTROOT/<bag> would be the bag folder itself
+    from fusecli import batch
+    from fusecli.errors import InputError
+
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("x")
+    with pytest.raises(InputError, match="that bag folder itself"):
+        batch.plan_jobs("c.yaml", [str(bag)], str(tmp_path))
+    (job,), _ = batch.plan_jobs("c.yaml", [str(bag)], str(tmp_path / "out"))
+    assert job.outdir == str(tmp_path / "out" / "bag")
