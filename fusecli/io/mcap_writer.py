@@ -155,12 +155,12 @@ def _topic(name: str, key: str, topics: dict) -> str:
     return str(topics.get(key, _TOPICS[key]))
 
 
-def channels(log: SensorLog, topics: dict, *, lenient: bool = False
-             ) -> list[tuple[str, np.ndarray, _Msgs]]:
+def channels(log: SensorLog, topics: dict, *, lenient: bool = False,
+             skipped_out: list[str] | None = None) -> list[tuple[str, np.ndarray, _Msgs]]:
     """(topic, stamps, messages) of every stream with a ROS 2 type; others skipped (warned).
 
     ``lenient``: a stream whose values do not fit its type (local x/y GNSS for NavSatFix) is
-    skipped with a warning instead of raising.
+    skipped with a warning instead of raising. ``skipped_out`` receives the skipped names.
     """
     out: list[tuple[str, np.ndarray, _Msgs]] = []
     imu: dict[str, dict[str, Stream]] = {}
@@ -185,6 +185,8 @@ def channels(log: SensorLog, topics: dict, *, lenient: bool = False
     for topic, parts in imu.items():
         t, m = _imu(parts)
         out.insert(0, (topic, t, m))
+    if skipped_out is not None:
+        skipped_out.extend(skipped)
     if skipped:
         _LOG.warning("write_mcap: streams without a ROS 2 message type skipped: %s",
                      ", ".join(skipped))

@@ -235,8 +235,13 @@ def write_trajectory_mcap(result: RunResult, path: str | Path, *, frame_id: str 
             copied = _copy_sources(result.raw.sources, stack)
             if copied is not None:
                 raw = copied
-            else:  # CSV, ROS 1 bag, stdin …: the streams as fuse read them
-                chans.extend(channels(result.raw, {}, lenient=True))
+            else:  # CSV, stdin …: the streams as fuse read them
+                skipped: list[str] = []
+                chans.extend(channels(result.raw, {}, lenient=True, skipped_out=skipped))
+                if skipped:  # e.g. local x/y/z GNSS: no ROS 2 type fuse reads back
+                    result.warnings.append(
+                        "trajectory.mcap: input streams without a ROS 2 message type not "
+                        f"copied ({', '.join(skipped)}): the file does not replay the run")
         if len(t):
             chans.append((TOPICS["odom"], t, _odometry(t, d, frame_id, child_frame_id)))
             chans.append((TOPICS["tf"], t, _tf(t, d, frame_id, child_frame_id)))

@@ -182,3 +182,22 @@ def test_batch_refuses_to_write_into_a_bag_folder_log(tmp_path: Path) -> None:
         batch.plan_jobs("c.yaml", [str(bag)], str(tmp_path))
     (job,), _ = batch.plan_jobs("c.yaml", [str(bag)], str(tmp_path / "out"))
     assert job.outdir == str(tmp_path / "out" / "bag")
+
+
+def test_trajectory_mcap_says_when_an_input_stream_is_not_copied(tmp_path: Path) -> None:
+    # output.mcap_inputs on a CSV with local x/y GNSS: no ROS 2 type for it, so the file
+    # does not replay the run (README: "one file replays the run") — report.json says so
+    from fusecli.io.trajectory_mcap import write_trajectory_mcap
+    from fusecli.log import SensorLog, Stream
+
+    t = np.arange(20, dtype=np.int64) * 10_000_000
+    raw = SensorLog(sources=[str(tmp_path / "log.csv")])  # not an MCAP/bag: re-serialised
+    raw.add("gyr", Stream(t, np.zeros((20, 3)), ("x", "y", "z"), "rad/s", "body"))
+    raw.add("gnss", Stream(t, np.ones((20, 2)), ("x", "y"), "m", "world"))
+    (tmp_path / "log.csv").write_text("t\n")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (20, 1))
+    rr = RunResult(t_ns=t, state_names=("qw", "qx", "qy", "qz"), x=q, std=np.ones((20, 4)),
+                   quaternion=q, raw=raw)
+    counts = write_trajectory_mcap(rr, tmp_path / "x.mcap", inputs=True)
+    assert "/fuse/odom" in counts
+    assert any("not copied (gnss)" in w for w in rr.warnings)
