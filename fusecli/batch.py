@@ -93,7 +93,7 @@ def expand_logs(patterns: Sequence[str], outroot: str | None = None
         return out is None or os.path.commonpath([out, os.path.abspath(p)]) != out
 
     for pat in patterns:
-        if _GLOB_CHARS & set(pat):
+        if _GLOB_CHARS & set(pat) and not os.path.exists(pat):  # 'run[1].csv' named as is
             found = sorted(p for p in glob.glob(pat, recursive=True) if taken(p))
             if not found:
                 notes.append(f"{pat!r} matched no file")

@@ -201,3 +201,12 @@ def test_trajectory_mcap_says_when_an_input_stream_is_not_copied(tmp_path: Path)
     counts = write_trajectory_mcap(rr, tmp_path / "x.mcap", inputs=True)
     assert "/fuse/odom" in counts
     assert any("not copied (gnss)" in w for w in rr.warnings)
+
+
+def test_batch_takes_a_log_named_with_glob_characters_as_it_is(tmp_path: Path) -> None:
+    from fusecli import batch
+
+    log = tmp_path / "run[1].csv"  # the shell passed it expanded: glob('run[1].csv') != it
+    log.write_text("t\n")
+    logs, notes = batch.expand_logs([str(log)], str(tmp_path / "out"))
+    assert logs == [str(log)] and not notes
