@@ -22,7 +22,8 @@ Entity layout (names of streams, sensors and biases are escaped with
 ==========================================  ===============================================
 entity                                      content
 ==========================================  ===============================================
-``world``                                   static ``ViewCoordinates.RIGHT_HAND_Z_UP`` (ENU)
+``world``                                   static ``ViewCoordinates.RIGHT_HAND_Z_UP`` (ENU;
+                                            ``FRD`` when output.frame is NED)
 ``world/path``                              static ``LineStrips3D`` of ``position`` (the
                                             origin when there is only attitude)
 ``world/body``                              ``Transform3D`` over time: quaternion (body-to-
@@ -325,7 +326,9 @@ def _decimate(n: int, most: int) -> np.ndarray:
 
 
 def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    ned = r.report.get("frame") == "NED"  # output.frame NED (fusecli.pipeline.to_ned)
+    rec.log("world", rr.ViewCoordinates.FRD if ned else rr.ViewCoordinates.RIGHT_HAND_Z_UP,
+            static=True)
     pos = None if r.position is None else np.asarray(r.position, np.float64)
     if pos is not None:
         finite = pos[np.isfinite(pos).all(axis=1)]
@@ -356,8 +359,11 @@ def _log_world(rec: rr.RecordingStream, r: RunResult) -> None:
             _send(rec, "world/body", t_body, lambda p: rr.Transform3D.columns(translation=p),
                   pos)
     if r.gnss_enu is not None and len(r.gnss_enu[0]):
-        rec.log("world/gnss", rr.Points3D(np.asarray(r.gnss_enu[1], np.float64)[:, :3],
-                                          colors=[(40, 180, 220)], radii=[-2.0]), static=True)
+        pts = np.asarray(r.gnss_enu[1], np.float64)[:, :3]
+        if ned:  # the fixes beside a NED path: (north, east, down)
+            pts = pts[:, [1, 0, 2]] * [1.0, 1.0, -1.0]
+        rec.log("world/gnss", rr.Points3D(pts, colors=[(40, 180, 220)], radii=[-2.0]),
+                static=True)
     for name, (_, v) in r.truth.items():
         v = np.asarray(v, np.float64)
         if _is_position_truth(name, v):

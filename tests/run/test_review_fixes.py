@@ -210,3 +210,21 @@ def test_batch_takes_a_log_named_with_glob_characters_as_it_is(tmp_path: Path) -
     log.write_text("t\n")
     logs, notes = batch.expand_logs([str(log)], str(tmp_path / "out"))
     assert logs == [str(log)] and not notes
+
+
+def test_recording_of_a_ned_run_has_ned_axes_and_gnss(tmp_path: Path) -> None:
+    # output.frame NED: the path is NED, so the GNSS points and the view axes must be too
+    import rerun as rr
+
+    from fusecli.io import rerun_writer as rw
+    from tests.io.test_rerun_writer import Rec, make_result
+
+    r = to_ned(make_result())
+    assert rw.write_recording(r, tmp_path / "x.rrd")
+    rec = Rec(tmp_path / "x.rrd")
+    assert rec.static["/world"]["ViewCoordinates:xyz"] == \
+        rr.ViewCoordinates.FRD.as_arrow_array().to_pylist()
+    pts = np.asarray(rec.static["/world/gnss"]["Points3D:positions"])
+    enu = np.asarray(r.gnss_enu[1], np.float64)[:, :3]
+    np.testing.assert_allclose(pts, np.column_stack([enu[:, 1], enu[:, 0], -enu[:, 2]]),
+                               rtol=1e-6, atol=1e-6)
