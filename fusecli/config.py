@@ -23,9 +23,9 @@ Run config sections (all optional except ``model``; defaults make short configs 
                   memory_budget: bytes or "512 MB" (RAM of the generic RTS smoother's pass)
     output:       rate: null|Hz, frame: ENU|NED, rerun: true, rerun_rate: null|Hz (thin the
                   recording's time series), tum: true, csv: true, covariance: diag|full,
-                  mcap: true (trajectory.mcap), mcap_rate: 20|null Hz, mcap_inputs: false,
+                  mcap: true (trajectory.mcap), mcap_rate: 10|null Hz, mcap_inputs: false,
                   mcap_frame_id: map, mcap_child_frame_id: base_link,
-                  plots: true (report.html), rerun_signals: display|full|off
+                  plots: false (true: report.html), rerun_signals: display|full|off
 
 A calibrate config (``fuse calibrate --config``) has the sections ``calibrate`` and ``input``.
 ``--set filter.type=ukf`` overrides any key of a run config (the value is YAML).
@@ -126,12 +126,13 @@ SCHEMA: dict[str, dict[str, str]] = {
                "tum": "write trajectory.tum", "csv": "write trajectory.csv",
                "covariance": "diag or full covariance per output row",
                "mcap": "write trajectory.mcap (ROS 2 Odometry, /tf, NavSatFix)",
-               "mcap_rate": "Odometry and /tf rate of trajectory.mcap [Hz] (default 20; "
+               "mcap_rate": "Odometry and /tf rate of trajectory.mcap [Hz] (default 10; "
                             "null: every estimate)",
                "mcap_inputs": "copy the log's streams into trajectory.mcap",
                "mcap_frame_id": "world frame id in trajectory.mcap",
                "mcap_child_frame_id": "body frame id in trajectory.mcap",
-               "plots": "write report.html (static plots, matplotlib)",
+               "plots": "write report.html (static plots, matplotlib; off by default: ~1 s "
+                        "more a run)",
                "rerun_signals": "raw/calibrated signals in the recording: display (at "
                                 "rerun_rate), full (every sample) or off"},
     "calibrate": {"standstill": "rest detector options", "noise": "known sensor noise",
@@ -178,9 +179,9 @@ DEFAULTS: dict[str, Any] = {
                "attitude": "multiplicative", "ukf": {}, "pf": {}},
     "output": {"rate": None, "frame": "ENU", "rerun": True, "rerun_rate": DISPLAY_RATE_HZ,
                "tum": True,
-               "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 20.0,
+               "csv": True, "covariance": "diag", "mcap": True, "mcap_rate": 10.0,
                "mcap_inputs": False, "mcap_frame_id": "map",
-               "mcap_child_frame_id": "base_link", "plots": True, "rerun_signals": "display"},
+               "mcap_child_frame_id": "base_link", "plots": False, "rerun_signals": "display"},
 }
 
 
@@ -553,11 +554,11 @@ class OutputConfig:
     csv: bool = True
     covariance: str = "diag"
     mcap: bool = True  # trajectory.mcap (fusecli.io.trajectory_mcap)
-    mcap_rate: float | None = 20.0  # Odometry and /tf rate [Hz]; None: every estimate
+    mcap_rate: float | None = 10.0  # Odometry and /tf rate [Hz]; None: every estimate
     mcap_inputs: bool = False
     mcap_frame_id: str = "map"
     mcap_child_frame_id: str = "base_link"
-    plots: bool = True  # report.html (fusecli.io.report_html)
+    plots: bool = False  # report.html (fusecli.io.report_html); off: ~1 s of matplotlib a run
     rerun_signals: str = "display"  # raw/calibrated signals: display rate, full or off
     where: Mapping[str, str] = field(default_factory=lambda: _frozen({}), compare=False)
 

@@ -18,8 +18,8 @@ from fusecli.io.outputs import check_output_arg, refuse_inputs
 @click.argument("logs", nargs=-1, metavar="LOG...")
 @click.option("-o", "--output", default=None, metavar="OUTDIR",
               help="Folder for trajectory.csv, trajectory.tum, trajectory.mcap (ROS 2), "
-                   "report.json, report.html (plots) and recording.rrd; - streams "
-                   "trajectory.csv to stdout.")
+                   "report.json, recording.rrd (report.html with output.plots: true); - "
+                   "streams trajectory.csv to stdout.")
 @INPUT
 @click.option("--calibration", "-c", default=None, metavar="CALIB.yaml",
               help="Calibration from `fuse calibrate` (- reads it from stdin).")

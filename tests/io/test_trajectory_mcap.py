@@ -183,10 +183,11 @@ def _run(tmp_path: Path, *extra: str):
 
 
 def test_fuse_run_writes_it_staged_and_reports_it(tmp_path, fake_run):
-    r, out = _run(tmp_path)  # 100 Hz estimate, 20 Hz by default: every 5th
+    r, out = _run(tmp_path)  # 100 Hz estimate, 10 Hz by default: every 10th
     assert r.code == 0, r.err
     report = json.loads((out / "report.json").read_text())
-    assert report["mcap"]["topics"] == {"/fuse/odom": N // 5, "/tf": N // 5, "/fuse/fix": N // 5}
+    assert report["mcap"]["topics"] == {"/fuse/odom": N // 10, "/tf": N // 10,
+                                        "/fuse/fix": N // 10}
     r, out = _run(tmp_path, "--set", "output.mcap_rate=null")
     assert r.code == 0, r.err
     man = read_manifest(out)

@@ -28,7 +28,7 @@ def ahrs_out(tmp_path_factory, ):
 def test_outputs_written(ahrs_out):
     assert {p.name for p in ahrs_out.iterdir()} == {"trajectory.csv", "trajectory.tum",
                                                      "report.json", "manifest.json",
-                                                     "trajectory.mcap", "report.html"}
+                                                     "trajectory.mcap"}
     report = json.loads((ahrs_out / "report.json").read_text())
     assert report["model"] == "attitude" and report["filter"]["smoother"] == "rts"
     assert report["sensors"]["acc"]["updates"] == 6000

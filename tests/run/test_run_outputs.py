@@ -72,7 +72,7 @@ def test_manifest_names_the_run_of_every_file(tmp_path, log, fake_run):
     report = json.loads((out / "report.json").read_text())
     assert man is not None and man["run"] == report["run"]
     assert set(man["files"]) == {"trajectory.csv", "trajectory.tum", "report.json",
-                                 "recording.rrd", "trajectory.mcap", "report.html"}
+                                 "recording.rrd", "trajectory.mcap"}
     assert {f["run"] for f in man["files"].values()} == {report["run"]}
     for name, f in man["files"].items():
         assert (out / name).stat().st_size == f["bytes"]
@@ -84,7 +84,7 @@ def test_manifest_names_the_run_of_every_file(tmp_path, log, fake_run):
     ((), ("--no-rerun", "--set", "output.tum=false"), {"recording.rrd", "trajectory.tum"}),
     (("--no-rerun",), (), set()),
     ((), ("--set", "output.csv=false"), {"trajectory.csv"}),
-    ((), ("--set", "output.plots=false"), {"report.html"}),
+    (("--set", "output.plots=true"), (), {"report.html"}),
 ])
 def test_a_run_removes_the_earlier_runs_files_it_did_not_write(tmp_path, log, fake_run,
                                                                first, second, gone):
@@ -341,7 +341,7 @@ def test_report_json_describes_the_run_and_each_column(tmp_path, repo):
     assert rep["columns"]["qw"]["frame"].startswith("body-to-world")
     assert rep["columns"]["std_heading"]["unit"] == "rad"
     assert all(c["unit"] for c in rep["columns"].values())  # every column has a unit
-    assert (tmp_path / "out/report.html").is_file()
+    assert not (tmp_path / "out/report.html").exists()  # plots are opt-in (output.plots)
 
 
 def test_local_frame_names_the_geodetic_origin_when_there_is_one():
@@ -356,7 +356,7 @@ def test_local_frame_names_the_geodetic_origin_when_there_is_one():
 @pytest.mark.real_plots
 def test_report_html_is_staged_with_the_other_files(tmp_path, log, fake_run):
     out = tmp_path / "out"
-    assert _fuse_run(log, out).code == 0
+    assert _fuse_run(log, out, "--set", "output.plots=true").code == 0
     man = read_manifest(out)
     assert man is not None and man["files"]["report.html"]["run"] == man["run"]
     text = (out / "report.html").read_text()

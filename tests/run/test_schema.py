@@ -303,11 +303,11 @@ WALK: dict[str, tuple[list[str], str]] = {
     "output.csv": (["output.csv=false"], GEN),
     "output.covariance": (["output.covariance=full"], GEN),
     "output.mcap": (["output.mcap=false"], GEN),
-    "output.mcap_rate": (["output.mcap_rate=10"], GEN),
+    "output.mcap_rate": (["output.mcap_rate=5"], GEN),
     "output.mcap_inputs": (["output.mcap_inputs=true"], GEN),
     "output.mcap_frame_id": (["output.mcap_frame_id=odom"], GEN),
     "output.mcap_child_frame_id": (["output.mcap_child_frame_id=imu_link"], GEN),
-    "output.plots": (["output.plots=false"], GEN),
+    "output.plots": (["output.plots=true"], GEN),
     "output.rerun_signals": (["output.rerun=true", "output.rerun_signals=off"], GEN),
 }
 #: filter.ukf/pf options need their filter type: relative to that base, not to GEN
