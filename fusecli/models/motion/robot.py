@@ -3,9 +3,9 @@ odometry's speed and turn-rate scale factors as states — for IMU + wheel odome
 
 The states ``px py v h omega`` are exactly ``ct_polar`` (``coordinated_turn``, lecture 5,
 "Coordinated turns in 2D world coordinates", polar velocity): this module calls that
-module's kernels on ``x[:5]`` and appends an identity (random-walk) block for ``bgz, kv, kw``,
-so the CT maths lives in one place. numba's disk cache only watches a kernel's own file: after
-editing ``coordinated_turn.py`` delete this module's ``__pycache__/robot.*.nb[ic]`` entries.
+module's kernels on ``x[:5]`` and appends an identity (random-walk) block for ``bgz, kv, kw``
+— the block structure of ``vehicle_ct`` (bgz, kl, kr), whose kernels it uses, so the CT maths
+lives in one place.
 
 Why scale states: a skid-steer robot (Clearpath Husky) turns by slipping its wheels, so the
 controller's reported yaw rate ``ω_odom = (v_r − v_l)/B`` is off by a factor (the effective
@@ -18,73 +18,18 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from numba import njit
 
 from fusecli.errors import ModelError
 from fusecli.models.base import MotionKernels, MotionModel, MotionParams, param
-from fusecli.models.motion.coordinated_turn import (
-    ct_polar_A,
-    ct_polar_a,
-    ct_polar_Bw,
-    ct_polar_f,
-    ct_polar_jac,
+from fusecli.models.motion.vehicle import (  # the same block structure: CT + 3 random walks
+    vehicle_A,
+    vehicle_a,
+    vehicle_Bw,
+    vehicle_f,
+    vehicle_jac,
 )
 
 Array = np.ndarray
-
-_NCT = 5
-_NPAR = 3
-
-
-@njit(cache=True)
-def robot_a(x: Array, u: Array, w: Array, p: Array) -> Array:
-    """``ct_polar`` dynamics for ``px py v h omega``; ``ḃgz = w_bgz, k̇v = w_kv, k̇w = w_kw``."""
-    out = np.empty(_NCT + _NPAR)
-    out[:_NCT] = ct_polar_a(x[:_NCT], u, w[:2], p)
-    for i in range(_NPAR):
-        out[_NCT + i] = w[2 + i]
-    return out
-
-
-@njit(cache=True)
-def robot_f(x: Array, u: Array, w: Array, T: float, p: Array) -> Array:
-    """Exact CT-polar step (ω → 0 included) plus ``θ⁺ = θ + T w_θ`` for bgz, kv, kw."""
-    out = np.empty(_NCT + _NPAR)
-    out[:_NCT] = ct_polar_f(x[:_NCT], u, w[:2], T, p)
-    for i in range(_NPAR):
-        out[_NCT + i] = x[_NCT + i] + T * w[2 + i]
-    return out
-
-
-@njit(cache=True)
-def robot_jac(x: Array, u: Array, T: float, p: Array) -> tuple[Array, Array]:
-    """``F = diag(F_ct, I₃)``, ``G = diag(G_ct, T I₃)``."""
-    Fc, Gc = ct_polar_jac(x[:_NCT], u, T, p)
-    F = np.eye(_NCT + _NPAR)
-    F[:_NCT, :_NCT] = Fc
-    G = np.zeros((_NCT + _NPAR, 2 + _NPAR))
-    G[:_NCT, :2] = Gc
-    for i in range(_NPAR):
-        G[_NCT + i, 2 + i] = T
-    return F, G
-
-
-@njit(cache=True)
-def robot_A(x: Array, u: Array, p: Array) -> Array:
-    """``A = diag(A_ct, 0₃)``."""
-    A = np.zeros((_NCT + _NPAR, _NCT + _NPAR))
-    A[:_NCT, :_NCT] = ct_polar_A(x[:_NCT], u, p)
-    return A
-
-
-@njit(cache=True)
-def robot_Bw(x: Array, u: Array, p: Array) -> Array:
-    """``B_w = diag(B_ct, I₃)``."""
-    B = np.zeros((_NCT + _NPAR, 2 + _NPAR))
-    B[:_NCT, :2] = ct_polar_Bw(x[:_NCT], u, p)
-    for i in range(_NPAR):
-        B[_NCT + i, 2 + i] = 1.0
-    return B
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,7 +73,8 @@ class RobotCt(MotionModel):
     state_names = ("px", "py", "v", "h", "omega", "bgz", "kv", "kw")
     state_units = ("m", "m", "m/s", "rad", "rad/s", "rad/s", "1", "1")
     noise_names = ("w_a", "w_alpha", "w_bgz", "w_kv", "w_kw")
-    kernels = MotionKernels(robot_a, robot_f, robot_jac, robot_A, robot_Bw)
+    # ct_polar on px py v h omega and random walks for bgz kv kw: vehicle_ct's kernels exactly
+    kernels = MotionKernels(vehicle_a, vehicle_f, vehicle_jac, vehicle_A, vehicle_Bw)
     equations = """
 continuous  Ẋ = v cos h,  Ẏ = v sin h,  v̇ = w_a,  ḣ = ω,  ω̇ = w_alpha      (ct_polar)
             ḃgz = w_bgz,  k̇v = w_kv,  k̇w = w_kw                          (random walks)
