@@ -56,17 +56,9 @@ def bag_kind(path: Path, head: bytes = b"") -> str | None:
 
 
 def _has_bag_tables(path: Path) -> bool:
-    import sqlite3
+    from fusecli.io.sniff import sqlite_tables
 
-    try:
-        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-        try:
-            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return False
-    return {"topics", "messages"} <= tables
+    return {"topics", "messages"} <= sqlite_tables(path)
 
 
 def _msgdef(conn: Any, ros: str, stores: dict[str, Any]) -> tuple[str, str]:

@@ -150,18 +150,23 @@ def binary_problem(head: bytes) -> str | None:
     return None
 
 
-def sqlite_problem(path: Path) -> str:
-    """Message for an SQLite file: a ROS 2 bag (tables topics + messages) or another database."""
+def sqlite_tables(path: Path) -> set[str]:
+    """The table names of an SQLite file opened read-only (empty when it cannot be read)."""
     import sqlite3
 
     try:
         con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
         try:
-            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
+            return {r[0] for r in con.execute("SELECT name FROM sqlite_master")}
         finally:
             con.close()
     except sqlite3.Error:
-        tables = set()
+        return set()
+
+
+def sqlite_problem(path: Path) -> str:
+    """Message for an SQLite file: a ROS 2 bag (tables topics + messages) or another database."""
+    tables = sqlite_tables(path)
     if {"topics", "messages"} <= tables or path.suffix == ".db3":
         return _ROS2_BAG
     return "an SQLite database, not a log; export the data as CSV"

@@ -17,14 +17,9 @@ import numpy as np
 from numba import njit
 
 from fusecli.models.base import SensorKernels, SensorModel, SensorParams, param
+from fusecli.models.sensors.vehicle import _scale  # scale state, or 1 when absent
 
 Array = np.ndarray
-
-
-@njit(cache=True)
-def _scale(x: Array, j: int) -> float:
-    """Scale factor state x[j], or 1 when the state is absent (j = −1)."""
-    return x[j] if j >= 0 else 1.0
 
 
 @njit(cache=True)
