@@ -20,6 +20,7 @@ disturbs far less than wall time.
     python benchmarks/bench_run.py --config configs/rigid_body.yaml [--set output.rerun=false]
         [--estimate-only]   (read + filter + smoother in a process, no files written)
     python benchmarks/bench_run.py --chunking --log /tmp/long/phone1h.csv [--repeat 2]
+    python benchmarks/bench_run.py --batch   (fuse batch vs serial fuse run: bench_batch.py)
 """
 
 from __future__ import annotations
@@ -235,9 +236,15 @@ def main() -> None:
                     help="Measure the cost of the chunked generic loop instead (one process).")
     ap.add_argument("--repeat", type=int, default=3,
                     help="Passes per mode for --chunking (ahrs: three times as many).")
+    ap.add_argument("--batch", action="store_true",
+                    help="Run the batch benchmark (benchmarks/bench_batch.py: 8 logs, serial "
+                         "fuse run vs fuse batch --workers 2) instead.")
     ap.add_argument("--no-peer", action="store_true",
                     help="Skip the pandas + offline VQF script run beside ahrs.yaml.")
     args = ap.parse_args()
+    if args.batch:
+        subprocess.run([sys.executable, str(REPO / "benchmarks" / "bench_batch.py")], check=True)
+        return
     configs = args.config or [str(REPO / "configs" / c) for c in DEFAULT_CONFIGS]
     with tempfile.TemporaryDirectory() as tmp:
         work = args.keep or Path(tmp)
