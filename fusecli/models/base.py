@@ -310,6 +310,8 @@ class SensorModel:
     meas_units: tuple[str, ...] = ()
     required_states: tuple[str, ...] = ()
     optional_states: tuple[str, ...] = ()
+    #: what an absent optional state counts as in h (scale factors: 1; biases: 0)
+    absent_value: ClassVar[str] = "0"
     kernels: SensorKernels
     equations: ClassVar[str] = ""
 
@@ -379,7 +381,8 @@ class SensorModel:
             f"{m} [{u}]" for m, u in zip(self.meas_names, self.meas_units, strict=True)))
         lines.append("needs     " + ", ".join(self.required_states))
         if self.optional_states:
-            lines.append("optional  " + ", ".join(self.optional_states) + " (0 if absent)")
+            lines.append("optional  " + ", ".join(self.optional_states)
+                         + f" ({self.absent_value} if absent)")
         lines.append("")
         lines.append(self.equations.strip())
         return "\n".join(lines)

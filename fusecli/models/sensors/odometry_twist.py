@@ -66,11 +66,9 @@ class OdometryTwist(SensorModel):
     meas_units = ("m/s", "rad/s")
     required_states = ("v", "omega")
     optional_states = ("kv", "kw")
+    absent_value = "1"  # scale factors
     kernels = SensorKernels(odometry_twist_h, odometry_twist_H)
     equations = """
 vx = kv·v + e_v,   wz = kw·ω + e_w      (kv = kw = 1 when not states)
 """
 
-    def describe(self) -> str:
-        """As the base, but absent scale factors count as 1, not 0."""
-        return super().describe().replace("kv, kw (0 if absent)", "kv, kw (1 if absent)")

@@ -168,6 +168,7 @@ class RearWheelSpeeds(SensorModel):
     meas_units = ("rad/s", "rad/s")
     required_states = ("v", "omega")
     optional_states = ("kl", "kr")
+    absent_value = "1"  # scale factors
     kernels = SensorKernels(rear_wheels_h, rear_wheels_H)
     equations = """
 ω_rl = (v − ω B/2)/(r₀ k_l),   ω_rr = (v + ω B/2)/(r₀ k_r)      (k = 1 when not a state)
@@ -182,9 +183,6 @@ class RearWheelSpeeds(SensorModel):
     def _param_vector(self) -> Array:
         return np.array([self.params.track, self.params.nominal_radius], dtype=np.float64)
 
-    def describe(self) -> str:
-        """As the base, but absent scale factors count as 1, not 0."""
-        return super().describe().replace("kl, kr (0 if absent)", "kl, kr (1 if absent)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -228,6 +226,7 @@ class FourWheelSpeeds(SensorModel):
     meas_units = ("rad/s",) * 4
     required_states = ("v", "omega")
     optional_states = ("kfl", "kfr", "krl", "krr")
+    absent_value = "1"  # scale factors
     kernels = SensorKernels(four_wheels_h, four_wheels_H)
     equations = """
 ω_fl = √((v − ωB_f/2)² + (ωL)²)/(r₀k_fl),  ω_fr = √((v + ωB_f/2)² + (ωL)²)/(r₀k_fr)
@@ -247,9 +246,6 @@ class FourWheelSpeeds(SensorModel):
         return np.array([pr.track_front, pr.track_rear, pr.wheelbase, pr.nominal_radius],
                         dtype=np.float64)
 
-    def describe(self) -> str:
-        """As the base, but absent scale factors count as 1, not 0."""
-        return super().describe().replace("(0 if absent)", "(1 if absent)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -275,6 +271,7 @@ class YawRateGyro(SensorModel):
     meas_units = ("rad/s",)
     required_states = ("omega",)
     optional_states = ("bgz",)
+    absent_value = "the bias parameter"  # y = ω + bias without a bgz state
     kernels = SensorKernels(yaw_gyro_h, yaw_gyro_H)
     equations = """
 y = ω + b_gz + e;   ∂y/∂ω = 1,  ∂y/∂b_gz = 1
