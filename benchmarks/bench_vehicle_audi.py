@@ -29,22 +29,12 @@ MARKS_S = (0.0, 20.0, 40.0, 60.0)
 GNSS_LATENCY_S = 0.75
 
 
-def _dead_reckoning(t: np.ndarray, rl: np.ndarray, rr: np.ndarray, p0: np.ndarray,
-                    h0: float) -> np.ndarray:
-    """Rear-wheel odometry (nominal radius) from p0, h0 at t[0]: positions (n, 2)."""
-    v = NOMINAL_RADIUS * (rl + rr) / 2
-    om = NOMINAL_RADIUS * (rr - rl) / REAR_TRACK
-    dt = np.diff(t, prepend=t[0])
-    h = h0 + np.cumsum(om * dt)
-    step = np.column_stack([v * np.cos(h) * dt, v * np.sin(h) * dt])
-    return p0 + np.cumsum(step, axis=0)
-
-
 def outage_errors(fraction: float = 0.6, smoother: str = "none",
                   config: Path | None = None, overrides: tuple[str, ...] = (),
                   latency_s: float = GNSS_LATENCY_S) -> dict:
     """Run a vehicle config with GNSS cut at ``fraction``; errors against the held-back fixes
     (each at its stamp less the GNSS latency ``latency_s``)."""
+    from fusecli.calibration.wheel_radius import dead_reckon
     from fusecli.config import load_config
     from fusecli.io import read_log
     from fusecli.io.csv_writer import write_canonical_csv
@@ -78,8 +68,10 @@ def outage_errors(fraction: float = 0.6, smoother: str = "none",
                                             * speeds[1:].mean(axis=1))])
     k = int(np.searchsorted(res.t_ns, t_cut))
     h_col = res.column("h")
-    dr = _dead_reckoning(tw, wheels.column("rl"), wheels.column("rr"), res.position[k, :2],
-                         float(h_col[k]))
+    p0 = res.position[k, :2]
+    dr = np.column_stack(dead_reckon(tw, wheels.column("rl"), wheels.column("rr"), NOMINAL_RADIUS,
+                                     NOMINAL_RADIUS, REAR_TRACK, float(h_col[k]),
+                                     (float(p0[0]), float(p0[1])))[:2])
     dr_at = np.column_stack([np.interp(t_fix, wheels.t_ns, dr[:, j]) for j in (0, 1)])
     err_dr = np.linalg.norm(dr_at - enu, axis=1)
     th = (held.t_ns - t_cut) * 1e-9
