@@ -18,7 +18,9 @@ import contextlib
 import glob
 import io
 import json
+import logging
 import os
+import re
 import shlex
 import threading
 import time
@@ -394,7 +396,10 @@ def warm_cluster(client: Any, job: Job | None) -> float:
             continue  # a thread of this process: its first task warms what it shares with us
         procs.setdefault((str(info.get("host", addr)), pids.get(addr, addr)), addr)
     if procs:
-        client.run(warm_worker, job, workers=list(procs.values()))
+        # a log that kills its worker on its first seconds kills each warming worker: they
+        # are restarted (cold) and the log's own task fails its row, the batch goes on
+        with _scheduler_lines_dropped("broadcast to "):
+            client.run(warm_worker, job, workers=list(procs.values()), on_error="ignore")
     return time.perf_counter() - t0
 
 
@@ -402,9 +407,16 @@ def run_batch(client: Any, jobs: Sequence[Job],
               progress: Callable[[int, int, int, float], None] | None = None) -> BatchOutcome:
     """Run the jobs not up to date on the Dask client's workers; rows in the jobs' order.
 
-    ``progress(done, total, failed, elapsed_s)`` is called after every finished log. A
-    worker that dies on a log (killed, out of memory) fails that log's row.
+    The logs done / total, with the ETA and the count of failed logs, are a
+    ``fusecli.progress`` bar (drawn only inside ``progress.shown``, as ``fuse batch`` does);
+    ``progress(done, total, failed, elapsed_s)``, if given, is called after every finished log.
+
+    A worker process that dies running a log (killed, over its memory limit, a crash in
+    compiled code) fails that log's row (``worker crash: …``, with the signal or exit status
+    when the worker was local); the other logs go on, on the restarted worker.
     """
+    from fusecli.progress import task
+
     t0 = time.perf_counter()
     rows: list[dict[str, Any] | None] = [None] * len(jobs)
     total, done, failed = len(jobs), 0, 0
@@ -416,32 +428,165 @@ def run_batch(client: Any, jobs: Sequence[Job],
             failed += rows[i]["status"] == "failed"  # type: ignore[index]
         else:
             todo.append(i)
-    if progress is not None and done:
-        progress(done, total, failed, time.perf_counter() - t0)
-    futures: dict[Any, int] = {}
-    if todo:
-        from distributed import as_completed
-    for i in todo:
-        # pure=False: a re-run of the same job is new work, not a cached result
-        fut = client.submit(run_job, jobs[i], pure=False, key=f"fuse-run-{i}-{os.getpid()}-"
-                            f"{time.monotonic_ns()}")
-        futures[fut] = i
-    for fut in as_completed(futures) if futures else ():
-        i = futures[fut]
-        try:
-            row = fut.result()
-        except Exception as err:  # the task never returned: its worker died, or cancelled
-            row = {"log": jobs[i].shown or jobs[i].log, "output": jobs[i].outdir,
-                   "status": "failed",
-                   "error": f"the worker running it was lost ({type(err).__name__}: "
-                            f"{str(err)[:160]}); out of memory?"}
-        rows[i] = row
-        done += 1
-        failed += row.get("status") == "failed"
-        if progress is not None:
+    deaths: dict[int, int] = {}  # row → pid of the worker that died running it
+    with task("logs", total=total, unit="log", initial=done) as bar, \
+            _worker_deaths() as causes:
+        bar.set_postfix(f"{failed} failed" if failed else "")
+        if progress is not None and done:
             progress(done, total, failed, time.perf_counter() - t0)
+        futures: dict[Any, int] = {}
+        if todo:
+            from distributed import as_completed
+        for i in todo:
+            # pure=False: a re-run of the same job is new work, not a cached result
+            fut = client.submit(run_job, jobs[i], pure=False, key=f"fuse-run-{i}-{os.getpid()}-"
+                                f"{time.monotonic_ns()}")
+            futures[fut] = i
+        for fut in as_completed(futures) if futures else ():
+            i = futures.pop(fut)
+            try:
+                row = fut.result()
+            except Exception as err:  # the task never returned: its worker died, or no worker
+                row = _lost_row(jobs[i], err)
+                pid = getattr(getattr(err, "last_worker", None), "pid", None)
+                if isinstance(pid, int):
+                    deaths[i] = pid
+            # forget the result on the cluster now: a worker dying later would otherwise take
+            # it along and the scheduler would run that (finished) log again
+            fut.release()
+            rows[i] = row
+            done += 1
+            failed += row.get("status") == "failed"
+            bar.update(1)
+            bar.set_postfix(f"{failed} failed" if failed else "")
+            if progress is not None:
+                progress(done, total, failed, time.perf_counter() - t0)
+        if deaths:
+            _name_causes(rows, deaths, causes)
     return BatchOutcome(rows=[r for r in rows if r is not None],
                         wall_s=time.perf_counter() - t0)
+
+
+#: the first words of a log's row whose worker process died running it
+WORKER_CRASH = "worker crash"
+
+
+def _lost_row(job: Job, err: BaseException) -> dict[str, Any]:
+    """The row of a log whose task never returned a row (its worker died, or none was left)."""
+    name = type(err).__name__
+    if name == "KilledWorker":
+        tries = int(getattr(err, "allowed_failures", 0) or 0) + 1
+        died = "died while running it" + (f" ({tries} workers, one after the other)"
+                                           if tries > 1 else "")
+        error = (f"{WORKER_CRASH}: the worker process {died}; try `fuse run` on this log "
+                 "alone; re-running the batch retries only the failed logs")
+    elif name == "NoWorkerError":
+        wait = getattr(err, "timeout", None)
+        error = ("not run: no Dask worker was left to run it" + (f" for {wait:g} s" if
+                 isinstance(wait, (int, float)) else "") + " (the workers died and did not "
+                 "come back); re-running the batch retries only the failed logs")
+    else:
+        error = (f"the task was lost ({name}: {str(err)[:160]}); re-running the batch "
+                 "retries only the failed logs")
+    return {"log": job.shown or job.log, "output": job.outdir, "status": "failed",
+            "error": error}
+
+
+class _DeathNotes(logging.Handler):
+    """What the nannies of a local cluster (in this process) log when their worker process
+    dies: ``Worker process 123 was killed by signal 9``, ``… exceeded 95% memory budget``."""
+
+    _EXIT = re.compile(r"Worker process (\d+) (was killed by .*|exited with status .*)")
+    _MEMORY = re.compile(r"Worker \S+ \(pid=(\d+)\) exceeded (\d+)% memory budget")
+
+    def __init__(self) -> None:
+        super().__init__(logging.INFO)
+        self.by_pid: dict[int, str] = {}
+
+    def emit(self, record: logging.LogRecord) -> None:
+        """Keep the cause of a worker process's death, by its pid."""
+        try:
+            msg = record.getMessage()
+        except Exception:  # a malformed record of someone else's
+            return
+        if m := self._MEMORY.match(msg):
+            self.by_pid[int(m[1])] = (f"out of memory: over {m[2]}% of its memory limit, its "
+                                      "nanny stopped it")
+        elif (m := self._EXIT.match(msg)) and int(m[1]) not in self.by_pid:
+            self.by_pid[int(m[1])] = _explain_exit(m[2])
+
+
+def _explain_exit(text: str) -> str:
+    """``was killed by signal 11`` → ``killed by signal 11 (SIGSEGV: …)``."""
+    import signal
+
+    text = text.removeprefix("was ")
+    m = re.fullmatch(r"killed by signal (\d+)", text)
+    if m is None:
+        return text
+    try:
+        name = signal.Signals(int(m[1])).name
+    except ValueError:
+        return text
+    why = {"SIGKILL": "the kernel's out-of-memory killer, or kill -9",
+           "SIGSEGV": "a crash in compiled code", "SIGBUS": "a crash in compiled code",
+           "SIGABRT": "an abort in compiled code", "SIGILL": "a crash in compiled code",
+           "SIGFPE": "a crash in compiled code", "SIGTERM": "terminated"}.get(name)
+    return f"{text} ({name}" + (f": {why})" if why else ")")
+
+
+class _DropLines(logging.Filter):
+    """Drop the records of a logger whose text starts with one of ``starts``."""
+
+    def __init__(self, *starts: str) -> None:
+        super().__init__()
+        self.starts = starts
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        """False for a record to drop."""
+        return not str(record.msg).startswith(self.starts)
+
+
+@contextlib.contextmanager
+def _scheduler_lines_dropped(*starts: str) -> Iterator[None]:
+    """Within the block, the (in-process) scheduler's error lines starting so are not shown:
+    the batch reports those events itself (and they would tear the progress bar)."""
+    logger, drop = logging.getLogger("distributed.scheduler"), _DropLines(*starts)
+    logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        logger.removeFilter(drop)
+
+
+@contextlib.contextmanager
+def _worker_deaths() -> Iterator[dict[int, str]]:
+    """Collect, while the batch runs, why local worker processes died (pid → cause)."""
+    notes, nanny = _DeathNotes(), logging.getLogger("distributed.nanny")
+    level = nanny.level
+    nanny.addHandler(notes)
+    if not nanny.isEnabledFor(logging.INFO):
+        nanny.setLevel(logging.INFO)
+    try:
+        # the row and fuse's 'failed:' line say it
+        with _scheduler_lines_dropped("Task %s marked as failed because"):
+            yield notes.by_pid
+    finally:
+        nanny.removeHandler(notes)
+        nanny.setLevel(level)
+
+
+def _name_causes(rows: list[dict[str, Any] | None], deaths: dict[int, int],
+                 causes: dict[int, str], wait_s: float = 2.0) -> None:
+    """Add to each worker-crash row what its nanny logged (it may come a little after)."""
+    deadline = time.monotonic() + wait_s
+    while any(pid not in causes for pid in deaths.values()) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for i, pid in deaths.items():
+        row = rows[i]
+        if row is not None and pid in causes:
+            row["error"] = row["error"].replace(
+                "died while running it", f"(pid {pid}) died while running it: {causes[pid]}", 1)
 
 
 def _columns(rows: Iterable[dict[str, Any]]) -> list[str]:
@@ -491,15 +636,23 @@ def _cell(v: Any) -> Any:
     return v
 
 
+#: how long the logs left of a batch wait for a worker of the local cluster to (re)start
+NO_WORKERS_TIMEOUT = "60s"
+
+
 @contextlib.contextmanager
 def local_client(workers: int | None = None, *, processes: bool = True) -> Iterator[Any]:
     """A ``dask.distributed`` Client on a LocalCluster: ``workers`` single-threaded worker
     processes (default: one per core), no dashboard, quiet logs.
 
     A worker gets one log at a time (``worker-saturation`` 1: no log queued behind a running
-    one), and a log whose worker dies is retried once on another (``allowed-failures`` 1),
-    then its row fails: a log that kills its process (out of memory) costs two workers'
-    restarts, not four, and takes no other log down with it.
+    one), so a worker process that dies (killed, out of memory, a crash in compiled code)
+    takes only the log it was running down with it. That log's row fails at once
+    (``allowed-failures`` 0; Dask's default retries it on 3 more workers, each of which would
+    most likely die the same way, a whole log's time each): a re-run of the batch retries
+    only the failed logs. The nanny starts a fresh worker for the logs left; if none is
+    running for a minute (``no-workers-timeout``: they keep dying at start-up) the logs left
+    fail too, instead of the batch waiting for ever.
     """
     import logging
 
@@ -507,7 +660,8 @@ def local_client(workers: int | None = None, *, processes: bool = True) -> Itera
     from distributed import Client, LocalCluster
 
     n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                          "distributed.scheduler.no-workers-timeout": NO_WORKERS_TIMEOUT,
                           "distributed.scheduler.worker-saturation": 1.0}), \
             LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
                          dashboard_address=None, silence_logs=logging.ERROR) as cluster, \

@@ -61,11 +61,13 @@ def shown(enabled: bool = True) -> Iterator[bool]:
 class Bar:
     """What a task yields: ``update(n)`` adds done work, ``set(done)`` sets it, ``total``."""
 
-    def __init__(self, impl: Any = None, total: float | None = None) -> None:
-        """A bar drawn by ``impl`` (a tqdm), or a silent one (None)."""
+    def __init__(self, impl: Any = None, total: float | None = None,
+                 initial: float = 0.0) -> None:
+        """A bar drawn by ``impl`` (a tqdm), or a silent one (None), ``initial`` units done."""
         self._impl = impl
         self.total = total
-        self.done = 0.0
+        self.done = float(initial)
+        self.postfix = ""
 
     def update(self, n: float = 1) -> None:
         """Count ``n`` more units of work as done."""
@@ -77,6 +79,14 @@ class Bar:
         """Set the work done so far (absolute)."""
         self.update(done - self.done)
 
+    def set_postfix(self, text: str) -> None:
+        """Show ``text`` after the counts (e.g. ``2 failed``); "" shows nothing."""
+        if text == self.postfix:
+            return
+        self.postfix = text
+        if self._impl is not None:
+            self._impl.set_postfix_str(text, refresh=True)
+
     def set_total(self, total: float | None) -> None:
         """Change the total (work found to be larger or smaller than announced)."""
         self.total = total
@@ -86,18 +96,20 @@ class Bar:
 
 
 @contextlib.contextmanager
-def task(desc: str, total: float | None = None, unit: str = "it") -> Iterator[Bar]:
-    """A stage of work with a bar while bars are shown (``unit="B"``: bytes, by 1024)."""
+def task(desc: str, total: float | None = None, unit: str = "it",
+         initial: float = 0) -> Iterator[Bar]:
+    """A stage of work with a bar while bars are shown (``unit="B"``: bytes, by 1024);
+    ``initial`` units are done already (counted, but not in the rate and ETA)."""
     if not _state["on"]:
-        yield Bar(None, total)
+        yield Bar(None, total, initial)
         return
     from tqdm import tqdm
 
     impl = tqdm(total=total, desc=desc, unit=unit, unit_scale=unit in SCALED,
                 unit_divisor=1024 if unit == "B" else 1000, leave=False, file=sys.stderr,
-                dynamic_ncols=True, mininterval=0.2, smoothing=0.1)
+                dynamic_ncols=True, mininterval=0.2, smoothing=0.1, initial=initial)
     try:
-        yield Bar(impl, total)
+        yield Bar(impl, total, initial)
     finally:
         impl.close()
 

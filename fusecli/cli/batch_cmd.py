@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import click
@@ -80,12 +79,14 @@ def command(config: str, logs: tuple[str, ...], outroot: str | None, mapping: st
                             calibration=calibration, rerun=not no_rerun, force=force)
     for note in notes:
         click.echo(f"fuse: warning: {note}", err=True)
-    show = not quiet and _stderr_is_terminal()
     fresh = sum(not j.up_to_date for j in jobs)
     if not quiet:
         click.echo(f"fuse: batch of {len(jobs)} logs ({len(jobs) - fresh} up to date) → "
                    f"{outroot}", err=True)
-    outcome = _run(jobs, workers, scheduler, _Progress() if show else None)
+    from fusecli import progress
+
+    with progress.shown(not quiet):  # logs done / total, failed, ETA: on a terminal only
+        outcome = _on_cluster(jobs, workers, scheduler)
     meta = {"config": config, "set": list(overrides), "scheduler": scheduler or "local",
             "workers": outcome_workers(workers, scheduler, fresh)}
     csv_path, _ = write_summary(outroot, outcome, meta=meta)
@@ -107,28 +108,18 @@ def outcome_workers(workers: int | None, scheduler: str | None, fresh: int) -> i
     return None if scheduler else min(workers or os.cpu_count() or 1, fresh)
 
 
-def _run(jobs: list[Any], workers: int | None, scheduler: str | None,
-         progress: _Progress | None) -> Any:
+def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None) -> Any:
     """Start (or connect to) the cluster, warm its workers, run the jobs."""
-    try:
-        return _on_cluster(jobs, workers, scheduler, progress)
-    finally:
-        if progress is not None:
-            progress.finish()
-
-
-def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
-                progress: _Progress | None) -> Any:
     from fusecli.batch import local_client, run_batch, warm_cluster
 
     if all(j.up_to_date for j in jobs):
-        return run_batch(None, jobs, progress)
+        return run_batch(None, jobs)
     first = next(j for j in jobs if not j.up_to_date)
     if scheduler is None:
         n = outcome_workers(workers, None, sum(not j.up_to_date for j in jobs))
         with local_client(n) as client:  # no idle worker processes
             warm_cluster(client, first)
-            return run_batch(client, jobs, progress)
+            return run_batch(client, jobs)
     import distributed
 
     try:
@@ -140,41 +131,4 @@ def _on_cluster(jobs: list[Any], workers: int | None, scheduler: str | None,
                                "on each node), or drop --scheduler") from None
     with client:
         warm_cluster(client, first)
-        return run_batch(client, jobs, progress)
-
-
-def _stderr_is_terminal() -> bool:
-    """Whether stderr is an interactive terminal (a closed or replaced stream is not)."""
-    try:
-        return bool(sys.stderr.isatty())
-    except (AttributeError, ValueError):
-        return False
-
-
-class _Progress:
-    """``logs done/total, failed, ETA`` on one stderr line (only used on a terminal)."""
-
-    def __init__(self) -> None:
-        self.t0 = time.perf_counter()
-        self.width = 0
-
-    def __call__(self, done: int, total: int, failed: int, elapsed: float) -> None:
-        eta = elapsed / done * (total - done) if done else float("nan")
-        text = (f"fuse: {done}/{total} logs" + (f", {failed} failed" if failed else "")
-                + (f", ETA {_clock(eta)}" if done < total and done else "")
-                + f" ({_clock(elapsed)})")
-        sys.stderr.write("\r" + text.ljust(self.width))
-        sys.stderr.flush()
-        self.width = len(text)
-
-    def finish(self) -> None:
-        if self.width:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
-def _clock(seconds: float) -> str:
-    s = round(seconds)
-    if s >= 3600:
-        return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-    return f"{s // 60}:{s % 60:02d}"
+        return run_batch(client, jobs)

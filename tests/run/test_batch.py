@@ -1,8 +1,8 @@
 """``fuse batch``: one ``fuse run`` per log on Dask, a summary, resume, failures that stay alone.
 
 The CLI runs in-process on a LocalCluster of two *threads* (``fusecli.batch.local_client``
-patched to ``processes=False``) so the tests need no worker start-up; the logs are cut to a
-few seconds.
+patched to ``processes=False``) so the tests need no worker start-up, except the one test of
+worker processes dying; the logs are cut to a few seconds.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import os
 from pathlib import Path
 
 import pytest
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from fusecli import batch
 from tests.helpers import run_cli
@@ -134,16 +135,99 @@ def test_batch_fails_alone_matches_fuse_run_and_resumes(tmp_path, logs, threads_
             ] == [False] * 2
 
 
-def test_progress_on_a_terminal_only(tmp_path, logs, threads_cluster, monkeypatch):
-    from fusecli.cli import batch_cmd
+def test_progress_on_a_terminal_only(tmp_path, logs, threads_cluster):
+    """On a terminal (a real pty) the fusecli.progress bar counts the logs done / total with
+    the failed ones after it; -q draws none (off a terminal: the first test)."""
+    from tests.run.test_progress import _run_on_pty
 
-    monkeypatch.setattr(batch_cmd, "_stderr_is_terminal", lambda: True)
-    args = [str(logs / "a" / "phone.csv"), "-o", str(tmp_path / "o"), "--no-rerun"]
-    r = run_cli(["batch", AHRS, *args])
-    assert r.code == 0, r.err
-    assert "\rfuse: 1/1 logs" in r.err
-    r = run_cli(["batch", AHRS, *args, "--force", "-q"])  # -q: none on a terminal either
-    assert r.code == 0 and "\r" not in r.err and "1/1 logs" not in r.err
+    args = [str(logs / "a" / "phone.csv"), str(logs / "b" / "broken.csv"), "-o",
+            str(tmp_path / "o"), "--no-rerun"]
+    code, text = _run_on_pty(["batch", AHRS, *args])
+    assert code == 2, text
+    assert "\rlogs:" in text and "/2 [" in text and "log/s" in text, text  # done/total
+    assert "1 failed" in text.split("fuse: failed:")[0], text  # in the bar, before the end
+    code, text = _run_on_pty(["batch", AHRS, *args, "--force", "-q"])
+    assert code == 2
+    text = text.replace("\r\n", "\n")  # the terminal's line ends
+    assert "\r" not in text and "log/s" not in text and "/2 [" not in text, text
+    assert text.count("fuse: ") == 2, text  # -q: the failure and the final line
+
+
+class _DieReading(WorkerPlugin):
+    """Installed in every worker process of the cluster, restarted ones too: a worker that
+    reads one of the named logs sends itself the signal (SIGKILL: what the OOM killer does,
+    SIGSEGV: a crash in a compiled kernel) and dies for real, nanny and scheduler seeing it.
+    Each log name read is appended to ``record`` first."""
+
+    name = "fuse-test-die-reading"
+
+    def __init__(self, deaths: dict[str, int], record: str) -> None:
+        self.deaths, self.record = deaths, record
+
+    def setup(self, worker) -> None:
+        import fusecli.io
+
+        real, deaths, record = fusecli.io.read_log, self.deaths, self.record
+
+        def read_log(paths, *args, **kwargs):
+            names = [Path(str(p)).name for p in paths]
+            with open(record, "a") as fh:
+                fh.write("".join(n + "\n" for n in names))
+            for n in names:
+                if n in deaths:
+                    os.kill(os.getpid(), deaths[n])
+            return real(paths, *args, **kwargs)
+
+        fusecli.io.read_log = read_log
+
+
+def test_a_worker_process_that_dies_fails_its_log_alone(tmp_path, logs, monkeypatch):
+    """Two real worker processes; one log kills its worker with SIGKILL, another with SIGSEGV
+    (the first of them also kills both workers while warming them up): those two rows fail
+    naming the crash and the signal, at once (no retry on other workers), the other logs are
+    done and not run twice, the summary is written, exit code 2, in bounded time."""
+    import signal
+    import time
+
+    reads = tmp_path / "reads.txt"
+    real = batch.local_client
+
+    @contextlib.contextmanager
+    def local(workers=None, *, processes=True):
+        assert processes and workers == 2
+        with real(workers) as client:
+            client.register_plugin(_DieReading({"killed.csv": signal.SIGKILL,
+                                                "segfault.csv": signal.SIGSEGV}, str(reads)))
+            yield client
+
+    monkeypatch.setattr(batch, "local_client", local)
+    good = [logs / "a" / "phone.csv", logs / "b" / "phone.csv"]
+    for name in ("killed.csv", "segfault.csv"):
+        (logs / "b" / name).write_bytes(good[0].read_bytes())
+    order = [logs / "b" / "killed.csv", good[0], logs / "b" / "segfault.csv", good[1]]
+    t0 = time.monotonic()
+    r = run_cli(["batch", AHRS, *map(str, order), "-o", str(tmp_path / "out"), "--no-rerun",
+                 "--workers", "2"])
+    assert time.monotonic() - t0 < 60, "a dead worker must not hang the batch"
+    assert r.code == 2, r.err
+    rows = _rows(tmp_path / "out")
+    assert [rows[n]["status"] for n in ("b/killed.csv", "a/phone.csv", "b/segfault.csv",
+                                        "b/phone.csv")] == ["failed", "ok", "failed", "ok"]
+    for name, sig in (("killed.csv", "SIGKILL"), ("segfault.csv", "SIGSEGV")):
+        error = rows["b/" + name]["error"]
+        assert error.startswith(batch.WORKER_CRASH + ": ") and sig in error, error
+        assert f"fuse: failed: {logs / 'b' / name}: worker crash" in r.err
+    assert "workers, one after the other" not in r.err  # failed on its first death
+    for name in ("a/phone", "b/phone"):
+        assert (tmp_path / "out" / name / "trajectory.csv").is_file()
+    doc = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert (doc["ok"], doc["failed"]) == (2, 2)
+    # warm-up (both workers, killed.csv's head), then each log's task once: no retry of the
+    # crashing logs, no re-run of a finished log whose worker died later
+    read = [Path(line).name for line in reads.read_text().split()]
+    assert sorted(read) == sorted(["killed.csv", "killed.csv", "killed.csv", "phone.csv",
+                                   "segfault.csv", "phone.csv"]), read
+    assert "Traceback" not in r.err, r.err
 
 
 def test_user_errors_before_any_work(tmp_path, logs):

@@ -161,3 +161,13 @@ def test_reading_counts_the_bytes_of_each_file(tmp_path: Path,
     sizes = [f.stat().st_size for f in files]
     assert seen[:2] == [(sum(sizes), sizes[0]), (sum(sizes), sizes[1])]
     assert sum(n for _t, n in seen) == sum(sizes)  # then complete, nothing counted twice
+
+
+def test_initial_work_and_postfix() -> None:
+    """A task may start with work done (fuse batch's up-to-date logs) and show a postfix
+    (its failed count); on a silent bar both are still kept."""
+    with progress.task("logs", total=3, unit="log", initial=1) as bar:
+        assert bar.done == 1
+        bar.set_postfix("1 failed")
+        bar.update(2)
+        assert (bar.done, bar.postfix) == (3, "1 failed")
