@@ -1,11 +1,13 @@
 """Generate, cache and import the compiled kernel module of one (model, sensors, filter) set.
 
 numba caches a function on disk only when everything it calls is a module-level global (a
-jitted function passed as an argument is recompiled in every process). So for each
-combination a small Python module is written whose loop calls the motion model's ``f``,
-``jac``, ``A``, ``Bw`` and each sensor's ``h``, ``H`` by name (imported from
-``kernels.f.py_func.__module__`` etc.), with ``@njit(cache=True)`` everywhere. The file is
-named by a hash of its text, which embeds a digest of the filter library and model sources
+jitted function passed as an argument is recompiled in every process). So the event loops
+(``kf_loop.py``, ``pf_loop.py``: ordinary source) call the per-model parts through the names
+of ``dispatch``, and for each combination a module is written that is the loop's text
+verbatim followed by those names' definitions: one ``if slot == k`` branch per motion model
+or sensor of the set, calling its ``f``, ``jac``, ``A``, ``Bw``, ``h``, ``H`` (imported from
+``kernels.f.py_func.__module__`` etc.), ``@njit(cache=True)`` everywhere. The file is named
+by a hash of its text, which embeds a digest of the filter library and model sources
 (numba's cache only watches the file of the function itself), and lives in
 ``$FUSE_CACHE_DIR`` or ``$XDG_CACHE_HOME/fuse/kernels`` or ``~/.cache/fuse/kernels``.
 """
@@ -21,11 +23,10 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 
-from fusecli.filters import _templates
-
 _FILTER_DIR = Path(__file__).resolve().parent
-_LIB_FILES = ("_templates.py", "ekf.py", "ukf.py", "pf.py", "linalg.py", "manifold.py",
-              "process.py", "loop.py", "codegen.py")
+_LIB_FILES = ("kf_loop.py", "pf_loop.py", "dispatch.py", "records.py", "ekf.py", "ukf.py",
+              "pf.py", "linalg.py", "manifold.py", "process.py", "loop.py", "codegen.py")
+_LOOPS = {"ekf": "kf_loop.py", "ukf": "kf_loop.py", "pf": "pf_loop.py"}
 _loaded: dict[str, ModuleType] = {}
 _deps_digest: str | None = None
 
@@ -65,144 +66,142 @@ MotionSet = tuple[Callable[..., object], Callable[..., object], Callable[..., ob
                   Callable[..., object]]
 SensorSet = tuple[Callable[..., object], Callable[..., object]]
 
-_FPROP = {
-    "ekf": ("{f(x, xn)}", 16),
-    "ukf": ("for i in range(ns):\n{ind}        {f(chi[i], chin[i])}", 20),
-    "pf": ("_pf.randn_zig(rng, Zf)\n{ind}    for i in range(npart):\n"
-           "{ind}        {f(X[i], xn)}\n"
-           "{ind}        _pf.add_noise(xn, W2, Zf[i * n:(i + 1) * n], X[i])", 16),
-}
+
+class _Imports:
+    """The generated section's import lines, and lookups of a kernel's in-place variants."""
+
+    def __init__(self) -> None:
+        self.lines = ["from fusecli.filters import linalg as _la",
+                      "from fusecli.filters import pf as _pf",
+                      "from fusecli.models.sampling import zoh_nb as _zoh"]
+
+    def kernel(self, fn: Callable[..., object], alias: str) -> str:
+        """Import a kernel under ``alias``; returns the alias."""
+        mod, name = _ref(fn)
+        self.lines.append(f"from {mod} import {name} as {alias}")
+        return alias
+
+    def variant(self, fn: Callable[..., object], suffix: str, alias: str) -> str | None:
+        """Import ``<fn><suffix>`` (an in-place variant) under ``alias`` if the model has it."""
+        mod, name = _ref(fn)
+        module = sys.modules.get(mod) or importlib.import_module(mod)
+        if getattr(module, name + suffix, None) is None:
+            return None
+        self.lines.append(f"from {mod} import {name + suffix} as {alias}")
+        return alias
 
 
-def _into_name(fn: Callable[..., object], suffix: str) -> tuple[str, str] | None:
-    """(module, name) of the in-place variant ``<name><suffix>`` of a kernel, if it exists."""
-    mod, name = _ref(fn)
-    target = getattr(sys.modules.get(mod) or importlib.import_module(mod), name + suffix, None)
-    return (mod, name + suffix) if target is not None else None
+def _function(signature: str, doc: str, branches: Sequence[str], default: str = "") -> str:
+    """``@njit def signature:`` with one ``if/elif`` block per branch (a branch: its lines)."""
+    lines = ["", "", "@njit(cache=True)", f"def {signature}:", f'    """{doc}"""']
+    for k, body in enumerate(branches):
+        lines.append(f"    {'elif' if k else 'if'} {signature.split('(')[1].split(',')[0]} "
+                     f"== {k}:")
+        lines += ["        " + line for line in body.split("\n")]
+    if default:
+        lines.append(f"    return {default}")
+    elif not branches:
+        lines.append("    pass")
+    return "\n".join(lines)
 
 
-def _calls(k: int, alias: str, fn: Callable[..., object], suffix: str,
-           imports: list[str]) -> str:
-    """Import the in-place variant of slot (alias, k) if it exists; "i" when it does."""
-    into = _into_name(fn, suffix)
-    if into is not None:
-        imports.append(f"from {into[0]} import {into[1]} as {alias}i{k}")
-    return "i" if into is not None else ""
+def _motion_functions(kind: str, motions: Sequence[MotionSet], imp: _Imports) -> list[str]:
+    """The dispatch functions of the motion slots (see ``dispatch``) for filter ``kind``."""
+    prop, lin, err = [], [], []
+    for k, (f, jac, A, Bw) in enumerate(motions):
+        fk, jk, ak, bk = (imp.kernel(fn, f"{a}{k}") for fn, a in
+                          zip((f, jac, A, Bw), ("_f", "_jac", "_A", "_Bw"), strict=True))
+        fi = imp.variant(f, "_into", f"_fi{k}")
+
+        def fcall(xin: str, xout: str, fi: str | None = fi, fk: str = fk) -> str:
+            if fi is not None:
+                return f"{fi}({xin}, u, w, T, p, {xout})"
+            return f"_la.copy1({xout}, {fk}({xin}, u, w, T, p))"
+
+        rows = imp.variant(f, "_rows_into", f"_fri{k}") if kind != "ekf" else None
+        if kind == "ekf":
+            prop.append(fcall("x", "out"))
+        elif kind == "ukf":
+            prop.append(f"{rows}(chi, u, w, T, p, out)" if rows else
+                        f"for i in range(chi.shape[0]):\n    {fcall('chi[i]', 'out[i]')}")
+        elif rows:  # all particles in one call, then the noise
+            prop.append(f"_pf.randn_zig(rng, Z)\n{rows}(X, u, w, T, p, Xb)\n"
+                        "_pf.add_noise_rows(Xb, Lq, Z, X)")
+        else:
+            prop.append("_pf.randn_zig(rng, Z)\nn = X.shape[1]\nfor i in range(X.shape[0]):\n"
+                        f"    {fcall('X[i]', 'xn')}\n"
+                        "    _pf.add_noise(xn, Lq, Z[i * n:(i + 1) * n], X[i])")
+        ai = imp.variant(A, "_into", f"_Ai{k}")
+        bi = imp.variant(Bw, "_into", f"_Bwi{k}")
+        ji = imp.variant(jac, "_F_into", f"_jaci{k}")
+        acall = f"{ai}(x, u, p, A)" if ai else f"_la.copy2(A, {ak}(x, u, p))"
+        bcall = f"{bi}(x, u, p, Bw)" if bi else f"_la.copy2(Bw, {bk}(x, u, p))"
+        fjac = f"{ji}(x, u, T, p, F)" if ji else f"_la.copy2(F, {jk}(x, u, T, p)[0])"
+        lin.append(f"if need_A:\n    {acall}\n{bcall}\nif need_F:\n    if route == 1:\n"
+                   f"        Fz, _Gz = _zoh(A, Bw, T)\n        _la.copy2(F, Fz)\n"
+                   f"    else:\n        {fjac}")
+        if kind == "ekf":  # the model's own error-state F_e and Q_e (models with a quaternion)
+            fe = imp.variant(jac, "_Fe_into", f"_jacei{k}")
+            qe = imp.variant(Bw, "_Qe_into", f"_Qei{k}") if fe else None
+            err.append(f"return {fe}(x, u, T, p, Fe) and {qe}(x, u, T, p, q, Qe)"
+                       if fe and qe else "return False")
+    sig = {"ekf": "propagate(slot, x, u, w, T, p, out)",
+           "ukf": "propagate_points(slot, chi, u, w, T, p, out)",
+           "pf": "propagate_particles(slot, X, u, w, T, p, Lq, Z, Xb, xn, rng)"}[kind]
+    out = [_function(sig, "f of motion slot (see dispatch).", prop),
+           _function("linearize(slot, x, u, T, p, need_A, need_F, route, A, Bw, F)",
+                     "A, B_w, F of motion slot (see dispatch).", lin)]
+    if kind == "ekf":
+        out.append(_function("error_state(slot, x, u, T, p, q, Fe, Qe)",
+                             "The model's own F_e, Q_e (see dispatch).", err, "False"))
+    return out
+
+
+def _sensor_functions(kind: str, sensors: Sequence[SensorSet], imp: _Imports) -> list[str]:
+    """The dispatch functions of the sensor slots for filter ``kind``."""
+    one, rows = [], []
+    for k, (h, H) in enumerate(sensors):
+        hk, Hk = imp.kernel(h, f"_h{k}"), imp.kernel(H, f"_H{k}")
+        hi = imp.variant(h, "_into", f"_hi{k}")
+        if kind == "ekf":
+            Hi = imp.variant(H, "_into", f"_Hi{k}")
+            one.append((f"{hi}(x, idx, p, yhat)" if hi else
+                        f"_la.copy1(yhat, {hk}(x, idx, p))") + "\n" +
+                       (f"{Hi}(x, idx, p, H)" if Hi else f"_la.copy2(H, {Hk}(x, idx, p))"))
+        else:
+            call = (f"{hi}(X[i], idx, p, Y[i])" if hi else
+                    f"_la.copy1(Y[i], {hk}(X[i], idx, p))")
+            rows.append(f"for i in range(X.shape[0]):\n    {call}")
+    if kind == "ekf":
+        return [_function("measure(kernel, x, idx, p, yhat, H)", "h, H of sensor slot.", one)]
+    return [_function("measure_points(kernel, X, idx, p, Y)", "h per row of sensor slot.",
+                      rows)]
 
 
 def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]) -> str:
     """Text of the generated module for filter ``kind`` over a set of models and sensors.
 
-    ``motions[k]`` = (f, jac, A, Bw) of motion slot k (runtime id ``mid``), ``sensors[k]`` =
-    (h, H) of sensor slot k (the runner maps each binding to its slot). A kernel's in-place
-    variant (``<f>_into``, ``<jac>_F_into``, ``<A>_into``, ``<Bw>_into``, ``<h>_into``,
-    ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
-    kernel's result is copied into the preallocated array. The PF (all particles) and the UKF
-    (all sigma points) propagate with one ``<f>_rows_into(X, u, w, T, p, out)`` call when the
-    model has one (no per-row calls: a row view passed to a call costs ~50 ns). The EKF uses a
-    model's error-state ``<jac>_Fe_into`` and ``<Bw>_Qe_into`` (both must exist; each returns
-    False when it does not apply) for the default route with van_loan noise.
+    The loop's own source (``kf_loop.py`` for the EKF and UKF, ``pf_loop.py``) verbatim,
+    then the ``dispatch`` functions for this set: ``motions[k]`` = (f, jac, A, Bw) of motion
+    slot k, ``sensors[k]`` = (h, H) of sensor slot k (the runner maps each binding to its
+    slot), and ``IS_EKF``. A kernel's in-place variant (``<f>_into``, ``<jac>_F_into``,
+    ``<A>_into``, ``<Bw>_into``, ``<h>_into``, ``<H>_into`` in the same module) is called when
+    it exists; otherwise the allocating kernel's result is copied into the preallocated
+    array. The PF (all particles) and the UKF (all sigma points) propagate with one
+    ``<f>_rows_into(X, u, w, T, p, out)`` call when the model has one (a row view passed to a
+    call costs ~50 ns). The EKF uses a model's error-state ``<jac>_Fe_into`` and
+    ``<Bw>_Qe_into`` (both must exist; each returns False when it does not apply).
     """
-    T = _templates
-    imports = ["from fusecli.models.sampling import zoh_nb as _zoh"]
-    mcalls = []
-    for k, kern in enumerate(motions):
-        for alias, fn in zip(("_f", "_jac", "_A", "_Bw"), kern, strict=True):
-            mod, name = _ref(fn)
-            imports.append(f"from {mod} import {name} as {alias}{k}")
-        f, jac, A, Bw = kern
-        fi = _calls(k, "_f", f, "_into", imports)
-        ji = _calls(k, "_jac", jac, "_F_into", imports)
-        ai = _calls(k, "_A", A, "_into", imports)
-        bi = _calls(k, "_Bw", Bw, "_into", imports)
-        ri = _calls(k, "_fr", f, "_rows_into", imports) if kind in ("pf", "ukf") else ""
-        ei = ""
-        if kind == "ekf":  # the model's own error-state F_e and Q_e (models with a quaternion)
-            fe = _into_name(jac, "_Fe_into")
-            qe = _into_name(Bw, "_Qe_into")
-            if fe is not None and qe is not None:
-                imports.append(f"from {fe[0]} import {fe[1]} as _jacei{k}")
-                imports.append(f"from {qe[0]} import {qe[1]} as _Qei{k}")
-                ei = "i"
-        mcalls.append((fi, ji, ai, bi, ri, ei))
-    scalls = []
-    for k, (h, H) in enumerate(sensors):
-        for alias, fn in ((f"_h{k}", h), (f"_H{k}", H)):
-            mod, name = _ref(fn)
-            imports.append(f"from {mod} import {name} as {alias}")
-        scalls.append((_calls(k, "_h", h, "_into", imports),
-                       _calls(k, "_H", H, "_into", imports)))
-    body, width = _FPROP[kind]
-    ind = " " * width
-    xs = "xm" if kind == "pf" else "x"
-    step_ind = " " * (20 if kind == "ukf" else 16)
-
-    def fcall(k: int, xin: str, xout: str) -> str:
-        if mcalls[k][0]:
-            return f"_fi{k}({xin}, u, w0, h, mp, {xout})"
-        return f"_la.copy1({xout}, _f{k}({xin}, u, w0, h, mp))"
-
-    def fprop_body(k: int) -> str:
-        if mcalls[k][4] and kind == "ukf":  # all sigma points in one call
-            return f"_fri{k}(chi, u, w0, h, mp, chin)"
-        if mcalls[k][4]:  # all particles in one call (<f>_rows_into), then the noise
-            return (f"_pf.randn_zig(rng, Zf)\n{ind}    _fri{k}(X, u, w0, h, mp, Xb)\n"
-                    f"{ind}    _pf.add_noise_rows(Xb, W2, Zf, X)")
-        text = body.replace("{ind}", ind)
-        for xin, xout in (("x", "xn"), ("chi[i]", "chin[i]"), ("X[i]", "xn")):
-            text = text.replace("{f(" + xin + ", " + xout + ")}", fcall(k, xin, xout))
-        return text
-
-    fprop = "\n".join(T.F_BRANCH.format(ind=ind, kw="elif" if k else "if", k=k,
-                                         body=fprop_body(k))
-                       for k in range(len(motions)))
-    fprop += f"\n{ind}else:\n{ind}    pass"
-    steps = []
-    for k in range(len(motions)):
-        _, ji, ai, bi, _, _ = mcalls[k]
-        acall = (f"_Ai{k}({xs}, u, mp, Am)" if ai else f"_la.copy2(Am, _A{k}({xs}, u, mp))")
-        bcall = (f"_Bwi{k}({xs}, u, mp, Bwm)" if bi
-                 else f"_la.copy2(Bwm, _Bw{k}({xs}, u, mp))")
-        fc = (f"_jaci{k}({xs}, u, h, mp, Fm)" if ji
-              else f"_la.copy2(Fm, _jac{k}({xs}, u, h, mp)[0])")
-        steps.append(T.MOTION_BRANCH.format(ind=step_ind, kw="elif" if k else "if", k=k,
-                                            Acall=acall, Bwcall=bcall, Fcall=fc))
-    step = "\n".join(steps) + "\n" + T.MOTION_ELSE.format(ind=step_ind)
-    args = "sidx[s, :li], sp[s, :lp]"
-    branches = []
-    for k in range(len(sensors)):
-        hi, Hi = scalls[k]
-        if kind == "ekf":
-            hc = (f"_hi{k}(x, {args}, yh)" if hi else f"_la.copy1(yh, _h{k}(x, {args}))")
-            Hc = (f"_Hi{k}(x, {args}, Hm)" if Hi else f"_la.copy2(Hm, _H{k}(x, {args}))")
-            branches.append(T.EKF_BRANCH.format(kw="elif" if k else "if", k=k, hcall=hc,
-                                                Hcall=Hc))
-        else:
-            xi, yo = ("chi[i]", "Y[i]") if kind == "ukf" else ("X[i]", "Yh[i]")
-            hc = (f"_hi{k}({xi}, {args}, {yo})" if hi
-                  else f"_la.copy1({yo}, _h{k}({xi}, {args}))")
-            tpl = T.SIGMA_BRANCH if kind == "ukf" else T.PF_BRANCH
-            branches.append(tpl.format(kw="elif" if k else "if", k=k, hcall=hc))
-    if kind == "ekf":
-        branches.append(T.EKF_ELSE if branches else T.EKF_ELSE.replace("else:", "if True:"))
-    dispatch = "\n".join(branches) if branches else "                pass"
-    text = T.HEADER.format(deps=_deps(), imports="\n".join(imports))
-    if kind == "pf":
-        text += T.PF.format(step=step, noise=T.NOISE, dispatch=dispatch, fprop=fprop)
-    else:
-        fast = [T.FAST_BRANCH.format(k=k) for k in range(len(motions)) if mcalls[k][5]]
-        if kind == "ekf" and fast:
-            step4 = "\n".join("    " + line if line else line for line in step.split("\n"))
-            pred = T.EKF_PREDICT_FAST.format(step=step4, noise=T.NOISE, fprop=fprop,
-                                             fast="\n".join(fast))
-        else:
-            pred = (T.EKF_PREDICT if kind == "ekf" else T.UKF_PREDICT).format(
-                step=step, noise=T.NOISE, fprop=fprop)
-        upd = (T.EKF_UPDATE if kind == "ekf" else T.UKF_UPDATE).format(dispatch=dispatch)
-        upd = "\n".join("    " + line if line else line for line in upd.split("\n"))
-        text += (T.KF.replace("{predict}", pred).replace("{update}", upd)
-                 .replace("{is_ekf}", "True" if kind == "ekf" else "False"))
-    return text
+    if kind not in _LOOPS:
+        raise ValueError(f"unknown filter kind {kind!r}")
+    imp = _Imports()
+    funcs = _motion_functions(kind, motions, imp) + _sensor_functions(kind, sensors, imp)
+    loop_text = (_FILTER_DIR / _LOOPS[kind]).read_text()
+    head = (f"# Generated by fusecli.filters.codegen from {_LOOPS[kind]} (verbatim) and the "
+            f"dispatch below — do not edit. deps: {_deps()}\n")
+    tail = ["", "", "# " + "-" * 76, "# generated dispatch (replaces the stubs imported from "
+            "fusecli.filters.dispatch)", *imp.lines, "", f"IS_EKF = {kind == 'ekf'}"]
+    return head + loop_text + "\n".join(tail) + "\n".join(funcs) + "\n"
 
 
 _scope: str = "combination"

@@ -1,4 +1,4 @@
-"""Shared pieces of the compiled event loops: flag bits, error codes, work arrays, output rows.
+"""Shared pieces of the compiled event loops: flag bits, error codes, output rows, chunking.
 
 Per event the loop does: time update to the event's stamp (per-sample ``dt``; a step longer
 than ``max_dt`` is flagged ``GAP`` and split into ``ceil(dt/sub_dt)`` sub-steps, so the
@@ -41,32 +41,11 @@ ERR_MESSAGES = {
 
 
 @njit(cache=True)
-def work(n: int, ne: int, nw: int, mmax: int) -> tuple:
-    """All work arrays of the EKF/UKF/PF steps, allocated once per run."""
-    ns = 2 * ne + 1
-    mm = max(mmax, 1)
-    return (
-        np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n)),             # 0 Qf, 1 W1, 2 W2
-        np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)),         # 3 Fne, 4 Ene, 5 Qe
-        np.zeros((ne, ne)), np.zeros((ne + 1, ne), dtype=np.int64),       # 6 Pn, 7 nz
-        np.zeros(ne, dtype=np.int64), np.zeros(1),                        # 8 cnt, 9 nis
-        np.zeros((2 * ne + 3 * mm + 4, max(ne, mm))), np.zeros(n),        # 10 upd, 11 xtmp
-        np.zeros((mm, ne)), np.zeros((ns, n)), np.zeros((ns, n)),         # 12 He, 13 chi, 14 chin
-        np.zeros((ns, ne)), np.zeros(ns), np.zeros(ns),                   # 15 Dn, 16 wm, 17 wc
-        np.zeros((ne, ne)), np.zeros(n), np.zeros(1),                     # 18 L, 19 xm, 20 gamma
-        np.zeros((ns, ne)), np.zeros((ns, mm)), np.zeros((ne, ne)),       # 21 D0, 22 Y, 23 W
-        np.zeros(ne),                                                     # 24 err
-    )
-
-
-@njit(cache=True)
 def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array,
            truth: Array, out_nees: Array, qs: int, err: Array, L: Array, tmp: Array) -> None:
     """Write output row o: state, covariance (full or diagonal), NEES if truth is present.
 
-    err (n_e), L (n_e × n_e) and tmp (≥ n_e) are work arrays. (Not the whole work tuple: a
-    tuple argument is passed by value, 25 array structs per call: ~0.45 µs per event
-    measured.)
+    err (n_e), L (n_e × n_e) and tmp (≥ n_e) are work arrays.
     """
     ne = P.shape[0]
     for i in range(x.shape[0]):

@@ -22,7 +22,7 @@ import numpy as np
 
 from fusecli import progress
 from fusecli.errors import ConfigError, ModelError, NumericalError
-from fusecli.filters import codegen, loop, smoother
+from fusecli.filters import codegen, loop, records, smoother
 from fusecli.filters.process import METHODS
 from fusecli.filters.spec import FilterSpec, SensorBinding
 from fusecli.log import SensorLog, Stream
@@ -292,13 +292,13 @@ def run_filter(
     mid = [codegen._key(f) for f in mkern]
     mid = [[codegen._key(f) for f in ms] for ms in mslots].index(mid)
     skeys = [[codegen._key(f) for f in ss] for ss in sslots]
-    sens_ints: list[int] = []
-    for s in sensors:
-        if s is None:
-            sens_ints += [-1, 0, 0]
-        else:
-            sens_ints += [skeys.index([codegen._key(s.kernels.h), codegen._key(s.kernels.H)]),
-                          len(s.idx), len(s.p)]
+    kernel_of = -np.ones(len(sensors), dtype=np.int64)
+    n_idx = np.zeros(len(sensors), dtype=np.int64)
+    n_par = np.zeros(len(sensors), dtype=np.int64)
+    for k, s in enumerate(sensors):
+        if s is not None:
+            kernel_of[k] = skeys.index([codegen._key(s.kernels.h), codegen._key(s.kernels.H)])
+            n_idx[k], n_par[k] = len(s.idx), len(s.p)
     route = 1 if motion.params.route == "discretized_linearization" else 0
     qmeth = METHODS[motion.params.noise_discretization]
 
@@ -322,28 +322,37 @@ def run_filter(
         rej[:] = state.rejecting
     smooth = spec.smoother == "rts"
     full = spec.covariance == "full"
-    ints = np.array([qmeth, route, qs, qn,
-                     len(sensors) - 1 if virtual is not None else -1, int(full), int(smooth),
-                     _resampling_code(spec), nw, mmax, mid, *sens_ints], dtype=np.int64)
     alpha, beta, kappa = spec.ukf.effective()
-    flts = np.array([spec.max_dt, spec.sub_dt or spec.max_dt, spec.pf.ess_threshold,
-                     alpha, beta, kappa])
+    cfg = records.Settings(
+        quat=int(qs), quat_normalize=int(qn),
+        virtual_sensor=len(sensors) - 1 if virtual is not None else -1,
+        full_cov=bool(full), smooth=bool(smooth), n_noise=int(nw), m_max=int(mmax),
+        max_dt=float(spec.max_dt), sub_dt=float(spec.sub_dt or spec.max_dt),
+        ess_threshold=float(spec.pf.ess_threshold), resampling=int(_resampling_code(spec)),
+        ukf_alpha=float(alpha), ukf_beta=float(beta), ukf_kappa=float(kappa))
+    model = records.Motion(
+        slot=int(mid), p=np.ascontiguousarray(motion.p, dtype=np.float64),
+        noise_psd=np.ascontiguousarray(motion.noise_psd, dtype=np.float64),
+        noise_method=int(qmeth), route=int(route))
+    sens = records.Bindings(kernel=kernel_of, role=role, input_map=in_map, m=mlen,
+                            n_idx=n_idx, n_par=n_par, idx=sidx, par=sp, R=R, gate=thr,
+                            gate_timeout=gto)
+    events = records.Events(t=ev_t, stream=ev_s, y=ev_y, out=ev_out)
     out_x = np.zeros((n_out, n))
     out_P = np.zeros((n_out, ne, ne if full else 1))
     ev_nis = np.full(n_ev, np.nan)
     ev_flag = np.zeros(n_ev, dtype=np.int64)
     truth_rows = _truth_rows(truth, motion, t_out) if truth is not None else np.zeros((0, n))
     out_nees = np.full(n_out, np.nan)
-    qw = np.ascontiguousarray(motion.noise_psd, dtype=np.float64)
-    mp = np.ascontiguousarray(motion.p, dtype=np.float64)
     ess = None
     if kind == "pf":
         X, logw, rng = _pf_state(state, x, P, spec)
         ess = np.full(n_ev, np.nan)
+        outs = records.Outputs(out_x, out_P, ev_nis, ev_flag, truth_rows, out_nees, ess)
+        pf_state = records.PfState(X, logw, u, t_last, rej, rng)
+
         def pf(a: int, b: int) -> tuple[int, int]:
-            return mod.run(ev_t, ev_s, ev_y, ev_out, a, b, X, logw, u, t_last, mp, qw, ints,
-                           flts, sidx, sp, R, mlen, role, in_map, thr, gto, rej, out_x, out_P,
-                           ev_nis, ev_flag, truth_rows, out_nees, rng, ess)
+            return mod.run(events, a, b, pf_state, model, sens, cfg, outs)
 
         with progress.task("filtering (pf)", total=n_ev, unit="sample") as bar:
             err_e, code = loop.run_chunked(pf, 0, n_ev, bar.update, chunk)
@@ -354,13 +363,14 @@ def run_filter(
         final = FilterState(int(t_last[0]), xm, (d.T * wn) @ d, u.copy(), X.copy(),
                             logw.copy(), rng.copy(), rej.copy())
     else:
-        def kf(a: int, b: int, xx: Array, PP: Array, uu: Array, tl: Array, rj: Array,
-               tape: tuple[Array, ...], t0: int) -> tuple[int, int]:
+        outs = records.Outputs(out_x, out_P, ev_nis, ev_flag, truth_rows, out_nees,
+                               np.zeros(0))
+
+        def kf(a: int, b: int, kst: records.KfState, tape: smoother.Tape,
+               t0: int) -> tuple[int, int]:
             # the tape's row 0 is event t0 (a segment's first): a chunk starts at row a − t0
-            return mod.run(ev_t, ev_s, ev_y, ev_out, a, b, xx, PP, uu, tl, mp, qw, ints, flts,
-                           sidx, sp, R, mlen, role, in_map, thr, gto, rj, out_x, out_P,
-                           ev_nis, ev_flag, truth_rows, out_nees,
-                           *(arr[a - t0:] for arr in tape))
+            rows = records.Tape(*(arr[a - t0:] for arr in tape.arrays()))
+            return mod.run(events, a, b, kst, model, sens, cfg, outs, rows)
 
         tape = smoother.Tape(0, n, ne)
         bounds = [0, n_ev]
@@ -377,8 +387,9 @@ def run_filter(
                 if smooth:
                     checkpoints.append((x.copy(), P.copy(), u.copy(), t_last.copy(),
                                         rej.copy()))
+                kst = records.KfState(x, P, u, t_last, rej)
                 err_e, code = loop.run_chunked(
-                    lambda c0, c1, a=a: kf(c0, c1, x, P, u, t_last, rej, tape.arrays(), a),
+                    lambda c0, c1, a=a, kst=kst: kf(c0, c1, kst, tape, a),
                     a, b, bar.update, chunk)
                 if err_e >= 0:
                     break
@@ -404,10 +415,9 @@ def run_filter(
             for j in range(len(checkpoints) - 1, -1, -1):
                 a, b = bounds[j], bounds[j + 1]
                 if j < len(checkpoints) - 1:
-                    xx, PP, uu, tl, rj = (c.copy() for c in checkpoints[j])
-                    loop.run_chunked(
-                        lambda c0, c1, a=a, xx=xx, PP=PP, uu=uu, tl=tl, rj=rj: kf(
-                            c0, c1, xx, PP, uu, tl, rj, tape.arrays(), a), a, b, None, chunk)
+                    kst = records.KfState(*(c.copy() for c in checkpoints[j]))
+                    loop.run_chunked(lambda c0, c1, a=a, kst=kst: kf(c0, c1, kst, tape, a),
+                                     a, b, None, chunk)
                 tape.smooth(a, b - a, qs, ev_out, x_s, P_s, report=bar.update, chunk=chunk)
     counts: dict[str, dict[str, int]] = {}
     for k, b in enumerate(bindings):

@@ -252,7 +252,7 @@ class Tape:
         self.nPhi = np.zeros((ne, ne))
 
     def arrays(self) -> tuple[Array, Array, Array, Array, Array]:
-        """(x, P, x⁻, P⁻, Φ) buffers in the order the compiled loops take them."""
+        """(x, P, x⁻, P⁻, Φ) buffers: the fields of ``records.Tape``."""
         return self.xf, self.Pf, self.xp, self.Pp, self.Phi
 
     def smooth(self, start: int, m: int, qs: int, ev_out: Array, out_x: Array,
