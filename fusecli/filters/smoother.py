@@ -8,7 +8,9 @@ Jacobians F_e; UKF: the statistical linearisation ``F̃ = Cᵀ P⁻¹``):
     x^s_k = x_k ⊕ G_k (x^s_{k+1} ⊖ x⁻_{k+1})
     P^s_k = P_k + G_k (P^s_{k+1} − P⁻_{k+1}) G_kᵀ
 
-starting from ``x^s_{N−1} = x_{N−1}``, ``P^s_{N−1} = P_{N−1}``.
+starting from ``x^s_{N−1} = x_{N−1}``, ``P^s_{N−1} = P_{N−1}``. An event without a time
+update (a second sample at the same stamp: Φ = I, x⁻, P⁻ = the previous posterior) has
+G = I exactly, so its step copies x^s, P^s (``held``).
 
 Bounded memory (``rts_segment``): the runner stores the forward pass (the *tape*: x_k, P_k,
 x⁻_k, P⁻_k, Φ_k per event, 8·(2n + 3n_e²) bytes) only for one segment of events at a time,
@@ -37,6 +39,24 @@ Array = np.ndarray
 
 
 @njit(cache=True)
+def held(xf: Array, Pf: Array, xp1: Array, Pp1: Array, Phi1: Array) -> bool:
+    """Whether event k+1 had no time update (x⁻ = x_k, P⁻ = P_k, Φ = I, exactly).
+
+    Then G = P Iᵀ P⁻¹ = I and the step is x^s_k = x^s_{k+1}, P^s_k = P^s_{k+1}: copied, not
+    computed (acc and gyro samples at one stamp are two events, one of them such a step).
+    """
+    for i in range(xf.shape[0]):
+        if xp1[i] != xf[i]:
+            return False
+    ne = Pf.shape[0]
+    for i in range(ne):
+        for j in range(ne):
+            if Phi1[i, j] != (1.0 if i == j else 0.0) or Pp1[i, j] != Pf[i, j]:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _rts(xf: Array, Pf: Array, xp: Array, Pp: Array, Phi: Array, qs: int,
          xs: Array, Ps: Array) -> int:
     N, ne = Pf.shape[0], Pf.shape[1]
@@ -52,6 +72,10 @@ def _rts(xf: Array, Pf: Array, xp: Array, Pp: Array, Phi: Array, qs: int,
     e = np.zeros(ne)
     d = np.zeros(ne)
     for k in range(N - 2, -1, -1):
+        if held(xf[k], Pf[k], xp[k + 1], Pp[k + 1], Phi[k + 1]):
+            xs[k] = xs[k + 1]
+            Ps[k] = Ps[k + 1]
+            continue
         if not chol(Pp[k + 1], L):
             return k
         # B = Φ P_k  → Gᵀ = P⁻⁻¹ Φ P_k
@@ -140,6 +164,10 @@ def _step(xf: Array, Pf: Array, xp1: Array, Pp1: Array, Phi1: Array, xs1: Array,
     skipped add nothing), arranged as row updates whose inner loops vectorise.
     """
     ne = Pf.shape[0]
+    if held(xf, Pf, xp1, Pp1, Phi1):
+        xs[:] = xs1
+        Ps[:] = Ps1
+        return True
     if not chol(Pp1, L):
         return False
     for i in range(ne):  # B = Φ P

@@ -205,3 +205,37 @@ def test_attitude_pass_in_pieces_gives_the_one_call_result(duplicates: bool) -> 
             assert np.array_equal(getattr(one, name), getattr(res, name), equal_nan=True), (
                 name, chunk)
         assert one.events == res.events
+
+
+def _step_numpy(xf: np.ndarray, Pf: np.ndarray, xp1: np.ndarray, Pp1: np.ndarray,
+                Phi1: np.ndarray, xs1: np.ndarray, Ps1: np.ndarray) -> tuple[Any, Any]:
+    """The RTS step of the module doc in plain numpy (vector state, no quaternion)."""
+    G = Pf @ Phi1.T @ np.linalg.inv(Pp1)
+    return xf + G @ (xs1 - xp1), Pf + G @ (Ps1 - Pp1) @ G.T
+
+
+@pytest.mark.parametrize("moved", [False, True])
+def test_a_step_without_time_update_copies_the_later_smoothed_values(moved: bool) -> None:
+    """Φ = I, x⁻ = x, P⁻ = P (two samples at one stamp): G = I, so x^s, P^s are copied
+    exactly; any time update (here P⁻ = P + tiny Q) takes the full step."""
+    rng = np.random.default_rng(4)
+    n = 6
+    A = rng.standard_normal((n, n))
+    Pf = A @ A.T + n * np.eye(n)
+    xf = rng.standard_normal(n)
+    B = rng.standard_normal((n, n))
+    Ps1 = B @ B.T + np.eye(n)
+    xs1 = rng.standard_normal(n)
+    Pp1 = Pf + (1e-3 * np.eye(n) if moved else 0.0)
+    xp1, Phi1 = xf.copy(), np.eye(n)
+    work = [np.zeros((n, n)) for _ in range(5)] + [np.zeros(n), np.zeros(n)]
+    xs, Ps = np.zeros(n), np.zeros((n, n))
+    assert smoother.held(xf, Pf, xp1, Pp1, Phi1) is (not moved)
+    assert smoother._step(xf, Pf, xp1, Pp1, Phi1, xs1, Ps1, -1, *work, xs, Ps)
+    x_ref, P_ref = _step_numpy(xf, Pf, xp1, Pp1, Phi1, xs1, Ps1)
+    np.testing.assert_allclose(xs, x_ref, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(Ps, P_ref, rtol=0, atol=1e-9)
+    if not moved:
+        assert np.array_equal(xs, xs1) and np.array_equal(Ps, Ps1)
+    else:
+        assert not np.array_equal(Ps, Ps1)
