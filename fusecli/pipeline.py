@@ -214,7 +214,11 @@ def to_ned(result: RunResult) -> RunResult:
     swapped; so are the attitude engine's tilt σ about world x and y); body-to-world attitudes
     q_ned = q_c ⊗ q_enu (the body frame stays the sensor's); the corresponding state columns,
     their std, the forward filter's states (``filtered_x``) and the log's reference
-    orientation/position (``truth``, e.g. a phone's ORI) are rewritten.
+    orientation/position (``truth``, e.g. a phone's ORI) are rewritten. A planar heading
+    (``h``, ``psi``: counter-clockwise from east) becomes ψ = π/2 − h (clockwise from north,
+    not wrapped, like the ENU one), and the yaw rate and curvature (``omega``, ``curv``)
+    change sign; Euler angles ``phi theta psi`` are those of the NED quaternion (their stds
+    stay the ENU ones). Sensor-frame states (biases, scale factors, pitch) do not change.
     """
     import dataclasses
 
@@ -241,6 +245,14 @@ def to_ned(result: RunResult) -> RunResult:
                 std[:, idx] = (np.abs(std[:, idx] @ _ENU_TO_NED.T) if len(idx) == 3
                                else std[:, idx[::-1]])
                 break
+    euler = all(c in names for c in ("phi", "theta", "psi"))
+    if not euler and "qw" not in names:  # planar: heading about up → about down
+        for col, turn in (("h", True), ("psi", True), ("omega", False), ("curv", False)):
+            if col in names:
+                j = names.index(col)
+                for a in (x, fx):
+                    if a is not None:
+                        a[:, j] = 0.5 * np.pi - a[:, j] if turn else -a[:, j]
     extra = dict(result.extra)
     if "std_tilt_x" in extra and "std_tilt_y" in extra:  # world x/y axes swap (east/north)
         extra["std_tilt_x"], extra["std_tilt_y"] = extra["std_tilt_y"], extra["std_tilt_x"]
@@ -258,6 +270,17 @@ def to_ned(result: RunResult) -> RunResult:
         x[:, qi] = quat
         if fx is not None:
             fx[:, qi] = quat_multiply(np.tile(_Q_ENU_TO_NED, (len(fx), 1)), fx[:, qi])
+    if euler and quat is not None:
+        from scipy.spatial.transform import Rotation
+
+        from fusecli.heading import roll_pitch_yaw
+
+        ei = [names.index(c) for c in ("phi", "theta", "psi")]
+        x[:, ei] = roll_pitch_yaw(quat)
+        if fx is not None:
+            fx[:, ei] = roll_pitch_yaw(quat_multiply(
+                np.tile(_Q_ENU_TO_NED, (len(fx), 1)),
+                Rotation.from_euler("xyz", fx[:, ei]).as_quat()[:, [3, 0, 1, 2]]))
     result = dataclasses.replace(result, x=x, std=std, position=pos, quaternion=quat,
                                  extra=extra, filtered_x=fx, truth=truth)
     result.report["frame"] = "NED"

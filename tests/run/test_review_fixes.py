@@ -39,9 +39,51 @@ def test_ned_output_planar_velocity_pair_and_tilt_sigmas_swap() -> None:
     extra = {"std_tilt_x": np.array([1.0, 1.0]), "std_tilt_y": np.array([2.0, 2.0])}
     out = to_ned(_result(names, x, extra=extra))
     np.testing.assert_array_equal(out.x[:, :4], x[:, [1, 0, 3, 2]])
-    np.testing.assert_array_equal(out.x[:, 4], x[:, 4])
+    np.testing.assert_array_equal(out.x[:, 4], -x[:, 4])  # the course rate: about down
     np.testing.assert_array_equal(out.extra["std_tilt_x"], [2.0, 2.0])
     np.testing.assert_array_equal(out.extra["std_tilt_y"], [1.0, 1.0])
+
+
+def test_ned_output_planar_heading_is_clockwise_from_north() -> None:
+    # h counter-clockwise from east → ψ = π/2 − h clockwise from north; ω and the biases
+    names = ("px", "py", "v", "h", "omega", "bgz")
+    x = np.array([[0.0, 0.0, 5.0, 0.3, 0.1, 0.01], [1.0, 2.0, 5.0, 7.0, -0.2, 0.01]])
+    out = to_ned(_result(names, x.copy(), filtered_x=x.copy()))
+    for a in (out.x, out.filtered_x):
+        np.testing.assert_allclose(a[:, 3], np.pi / 2 - x[:, 3], rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(a[:, 4], -x[:, 4])
+        np.testing.assert_array_equal(a[:, [2, 5]], x[:, [2, 5]])  # speed, sensor bias
+    np.testing.assert_array_equal(out.std[:, 3], np.abs(x[:, 3]) + 0.1)
+
+
+def test_ned_output_euler_angles_are_those_of_the_ned_quaternion() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from fusecli.heading import roll_pitch_yaw
+
+    e = np.array([[0.1, -0.2, 0.3], [0.0, 0.05, 2.0]])
+    q = Rotation.from_euler("xyz", e).as_quat()[:, [3, 0, 1, 2]]
+    out = to_ned(_result(("phi", "theta", "psi"), e.copy(), quaternion=q))
+    np.testing.assert_allclose(out.x, roll_pitch_yaw(out.quaternion), atol=1e-12)
+    fwd = Rotation.from_euler("xyz", out.x).apply([1.0, 0, 0])  # body x: north, east, down
+    fwd_enu = Rotation.from_euler("xyz", e).apply([1.0, 0, 0])
+    np.testing.assert_allclose(fwd, fwd_enu[:, [1, 0, 2]] * [1, 1, -1], atol=1e-12)
+
+
+def test_ned_planar_trajectory_scores_like_the_enu_one(tmp_path: Path) -> None:
+    repo = Path(__file__).resolve().parents[2]
+    rms = {}
+    for frame in ("ENU", "NED"):
+        out = tmp_path / frame
+        r = run_cli(["run", str(repo / "configs/tracking_ct.yaml"),
+                     str(repo / "sample_logs/target.csv"), "-o", str(out), "--no-rerun", "-q",
+                     "--set", f"output.frame={frame}"])
+        assert r.code == 0, r.err
+        r = run_cli(["evaluate", str(out / "trajectory.csv"),
+                     str(repo / "sample_logs/target.truth.csv"), "--json"])
+        assert r.code == 0, r.err
+        rms[frame] = json.loads(r.out)
+    assert rms["NED"] == pytest.approx(rms["ENU"], rel=1e-6)
 
 
 def _odom(path: Path) -> list:
