@@ -69,6 +69,43 @@ def load_calibration_for(cfg: Config, log: SensorLog, calibration: Any, say: Say
     return None
 
 
+#: wheel-model parameters holding a radius [m] that the wheels' rad/s are multiplied by
+_RADIUS_KEYS = ("radius", "radius_left", "radius_right", "nominal_radius")
+
+
+def wheel_radius_conflicts(cfg: Config, calib: Any, cal_log: SensorLog) -> list[str]:
+    """Warnings for wheel sensors whose radii differ from the calibration's nominal radius.
+
+    A calibration scales each wheel's rad/s by radius/nominal_radius, so that a model with the
+    nominal radius sees the calibrated speed; a model given other radii (e.g. the calibrated
+    ones in ``radius_left``/``radius_right``) corrects them a second time.
+    """
+    from fusecli.config import WHEEL_ODOMETRY_PARAMS
+
+    wheels = getattr(calib, "wheels", None)
+    if wheels is None or "wheels" not in (cal_log.meta.get("calibrated") or []):
+        return []
+    nominal = float(wheels.nominal_radius)
+    out = []
+    for name, sc in cfg.sensors.items():
+        if sc.stream != "wheels":
+            continue
+        params = dict(sc.params)
+        if sc.model == "wheel_odometry":
+            params = {**WHEEL_ODOMETRY_PARAMS, **params}
+        off = {k: float(params[k]) for k in _RADIUS_KEYS
+               if isinstance(params.get(k), int | float) and not isinstance(params[k], bool)
+               and abs(float(params[k]) - nominal) > 1e-9 * nominal}
+        if off:
+            given = ", ".join(f"{k} {v:g} m" for k, v in off.items())
+            out.append(
+                f"sensor {name!r}: the calibration scales the wheel speeds to its nominal radius "
+                f"{nominal:g} m (radius/nominal_radius), but sensors.{name}.params set {given}: "
+                f"the radius correction is applied twice; set them to {nominal:g} (the "
+                "nominal) or leave the wheels out of the calibration")
+    return out
+
+
 def detect_rests(log: SensorLog) -> Any:
     """Stand-still detection on gyro/acc (for the report and the Rerun view); None if n/a."""
     if "gyr" not in log and "acc" not in log:
@@ -107,6 +144,7 @@ def run(cfg: Config, logs: list[str] | SensorLog, *, calibration: Any = None,
         from fusecli.calibration.result import apply_calibration
 
         cal_log = apply_calibration(log, calib)
+        log.warnings.extend(wheel_radius_conflicts(cfg, calib, cal_log))
     else:
         cal_log = log
     rests = detect_rests(cal_log)

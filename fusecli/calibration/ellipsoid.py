@@ -460,7 +460,10 @@ def with_nonlinearity(fit: EllipsoidFit, y: np.ndarray, *, min_gain: float = 0.0
     for train in (block, ~block):
         if train.sum() < 200 or (~train).sum() < 200:
             return fit
-        lin = fit_ellipsoid(y[train], models=("full",))
+        try:  # half of the samples may not cover enough directions: the linear fit stays
+            lin = fit_ellipsoid(y[train], models=("full",))
+        except NotCalibratableError:
+            return fit
         if lin.model != "full":
             return fit
         Ml = (lin.W / lin.magnitude).T @ (lin.W / lin.magnitude)

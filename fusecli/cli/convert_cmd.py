@@ -137,16 +137,19 @@ def _trajectory_mcap(traj: object, logs: tuple[str, ...], output: str) -> None:
 
 
 def _ned_to_enu(traj: RunResult) -> RunResult:
-    """A trajectory of a NED run (``output.frame: NED``) in ENU: positions, velocities and
-    ``qw…qz`` turned back (the NED↔ENU change is its own inverse); a quaternion built from an
-    ENU heading state (planar models, whose heading column stays ENU) is kept."""
+    """A trajectory of a NED run (``output.frame: NED``) in ENU: positions, velocities,
+    ``qw…qz``, a planar heading (ψ = π/2 − h) and yaw rate turned back (the NED↔ENU change is
+    its own inverse); the quaternion of Euler or planar states is rebuilt from the ENU states
+    (``fusecli.heading.state_orientation``, as ``fuse run`` builds it)."""
     import dataclasses
 
+    from fusecli.heading import state_orientation
     from fusecli.pipeline import to_ned
 
     out = to_ned(traj)
     if not all(c in traj.state_names for c in ("qw", "qx", "qy", "qz")):
-        out = dataclasses.replace(out, quaternion=traj.quaternion)
+        cols = {n: out.x[:, j] for j, n in enumerate(out.state_names)}
+        out = dataclasses.replace(out, quaternion=state_orientation(cols))
     return out
 
 

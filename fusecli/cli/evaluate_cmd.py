@@ -230,7 +230,10 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
     # planar: a heading column (CSV), or a TUM file whose every rotation is about z alone (a
     # CSV with quaternion columns is a 3-D model's, even when it happens to stay level)
     est_heading = q is None and (q := heading_quaternions(est_cols)) is not None
-    est_heading = est_heading or (not est_cols and q is not None and is_planar(q))
+    # a planar TUM of an output.frame NED run: the yaw about up, turned into NED (body z up =
+    # world −z), is planar once turned back (its w and z are 0, not its x and y)
+    est_heading = est_heading or (not est_cols and q is not None and (is_planar(q) or (
+        declared_frame(trajectory) == "NED" and is_planar(to_other_frame(q, None)[0]))))
     ref_heading = qr is None and (qr := heading_quaternions(cols)) is not None
     est_declared = est_heading and bool(est_cols)  # a heading column, not inferred from values
     if q is not None and qr is not None and not heading_only and (

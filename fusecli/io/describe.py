@@ -74,9 +74,14 @@ def _frame_of(name: str, world: str) -> str:
     if n in ("x", "y", "z") or (len(n) == 2 and n[0] in "pva" and n[1] in "xyz"):
         return f"world {world}"
     if n in ("h", "psi", "yaw", "heading"):
+        if world == "NED":  # fusecli.pipeline.to_ned: ψ = π/2 − h
+            return "heading about the world's down axis, clockwise from x (north), NED"
         return "heading about the world's up axis, counter-clockwise from x (east), ENU"
     if n in ("phi", "theta"):
-        return "Euler angle (R = R_z(psi) R_y(theta) R_x(phi)), world ENU"
+        return f"Euler angle (R = R_z(psi) R_y(theta) R_x(phi)), world {world}"
+    if n in ("omega", "curv"):  # planar yaw rate / curvature: the sign follows the heading's
+        return ("about the world's down axis, NED" if world == "NED"
+                else "about the world's up axis, ENU")
     if n.startswith(("omega", "b")) and n[-1:] in "xyz":
         return "body (sensor axes)"
     if n == "v":
@@ -110,7 +115,8 @@ def column_descriptions(result: RunResult, *, model: str,
                                   and name.startswith("q") else "")}
     for name in result.extra:
         if name in ("std_tilt_x", "std_tilt_y", "std_heading"):
-            axis = {"std_tilt_x": "x", "std_tilt_y": "y", "std_heading": "z (up)"}[name]
+            axis = {"std_tilt_x": "x", "std_tilt_y": "y",
+                    "std_heading": "z (down)" if world == "NED" else "z (up)"}[name]
             cols[name] = {"unit": "rad", "frame": f"world {world}",
                           "description": f"standard deviation of the attitude error about the "
                                          f"world {axis} axis (q_true = Exp(δθ) ⊗ q)"}

@@ -72,7 +72,10 @@ def attitude_names(r: RunResult) -> list[str] | None:
     if r.quaternion is None or not r.n or {"phi", "theta", "psi"} <= set(r.state_names):
         return None
     q = np.asarray(r.quaternion, np.float64)
-    if not np.any(q[:, 1:3]):  # planar: the heading alone, unless a state already holds it
+    # planar: the heading alone, unless a state already holds it; in NED (output.frame) the
+    # yaw about up turned into NED has w = z = 0 (body z up = world −z), not x = y = 0
+    ned = isinstance(r.report, dict) and r.report.get("frame") == "NED"
+    if not np.any(q[:, 1:3]) or (ned and not np.any(q[:, [0, 3]])):
         if set(HEADING_STATES) & set(r.state_names):
             return None
         return ["yaw [deg]"]
