@@ -37,7 +37,7 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
             from fusecli.io.trajectory import read_tum
 
             t, pos, q = read_tum(io.BytesIO(data))  # type: ignore[arg-type]
-            return t, q, pos, {}
+            return (t, *_tum_parts(q, pos), {})
         table = read_table(data, "<stdin>", int_columns=("t_ns",))
         source = "<stdin>"
     else:
@@ -53,11 +53,11 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
             first = _first_data_line(head)
             if "," not in first:
                 t, pos, q = read_tum(p)
-                return t, q, pos, {}
+                return (t, *_tum_parts(q, pos), {})
             if _all_numbers(first.split(",")) and len(first.split(",")) == 8:
                 # TUM rows written with commas: the same columns
                 t, pos, q = read_tum(io.BytesIO(p.read_bytes().replace(b",", b" ")))  # type: ignore[arg-type]
-                return t, q, pos, {}
+                return (t, *_tum_parts(q, pos), {})
             # a CSV (header t,…) under a .tum/.txt name: read it as what it is
         table = read_table(p, str(p), int_columns=("t_ns",))
         source = str(p)
@@ -86,6 +86,18 @@ def load_trajectory_columns(path: str) -> tuple[np.ndarray, np.ndarray | None,
     pos = group(("x", "y", "z"), ("px", "py", "pz"), ("pos_x", "pos_y", "pos_z"),
                 ("px", "py"), ("x", "y"), ("pos_x", "pos_y"))
     return t, q, pos, cols
+
+
+def _tum_parts(q: np.ndarray, pos: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """A TUM file's orientations and positions, None for the part that is only filler: a TUM
+    row needs both, so ``fuse run`` writes position 0 0 0 for a model without one (attitude
+    only) and the identity for one without an orientation; scored, such filler would be a
+    trajectory.tum error that trajectory.csv (which has no such columns) does not have."""
+    filler_pos = len(pos) > 0 and not np.any(pos)
+    filler_q = len(q) > 0 and bool(np.all(q[:, 0] == 1.0) and not np.any(q[:, 1:]))
+    if filler_pos and filler_q:  # nothing but filler: leave it to the "nothing to compare"
+        return q, pos
+    return (None if filler_q else q), (None if filler_pos else pos)
 
 
 #: NED ↔ ENU: (east, north, up) = (n_E, n_N, −n_D); the same matrix maps both ways

@@ -186,3 +186,42 @@ def test_wheel_radii_corrected_by_calibration_and_config_are_flagged() -> None:
     assert len(w) == 1 and "applied twice" in w[0] and "radius_left 0.3113" in w[0]
     assert wheel_radius_conflicts(twice, Calibration(), apply_calibration(log, Calibration())) \
         == []
+
+
+@pytest.mark.parametrize("has", ["attitude", "position"])
+def test_evaluate_ignores_the_filler_of_a_tum_file(tmp_path: Path, has: str) -> None:
+    # before: an attitude-only run's trajectory.tum (position 0 0 0 on every row) scored
+    # "position RMSE 5.455 m" against walk.truth.csv, trajectory.csv attitude only; a
+    # position-only one's identity quaternions were scored as a heading
+    from scipy.spatial.transform import Rotation
+
+    n = 30
+    t = np.arange(n, dtype=np.int64) * 100_000_000
+    q = Rotation.from_euler("xyz", np.column_stack([
+        0.1 * np.sin(np.arange(n)), 0.05 * np.ones(n), 0.02 * np.arange(n)])).as_quat()
+    q = q[:, [3, 0, 1, 2]]
+    p = np.column_stack([np.arange(n), 2.0 * np.arange(n), np.ones(n)]) * 0.5
+    names = ("qw", "qx", "qy", "qz") if has == "attitude" else ("px", "py", "pz")
+    res = RunResult(t_ns=t, state_names=names, x=q if has == "attitude" else p,
+                    std=np.full((n, len(names)), 0.1), quaternion=q if has == "attitude"
+                    else None, position=p if has == "position" else None)
+    out = tmp_path / "run"
+    out.mkdir()
+    write_trajectory_csv(res, out / "trajectory.csv")
+    write_tum(res, out / "trajectory.tum")
+    truth = tmp_path / "truth.csv"
+    truth.write_text("t,ori_w,ori_x,ori_y,ori_z,pos_x,pos_y,pos_z\n" + "".join(
+        f"{a * 1e-9},{','.join(map(str, qq))},{px + 0.2},{py},{pz}\n"
+        for a, qq, (px, py, pz) in zip(t, q, p, strict=True)))
+    got = {}
+    for f in ("trajectory.csv", "trajectory.tum"):
+        r = run_cli(["evaluate", str(out / f), str(truth), "--json"])
+        assert r.code == 0, (f, r.err)
+        got[f] = json.loads(r.out)
+    assert got["trajectory.tum"] == got["trajectory.csv"]
+    s = got["trajectory.csv"]
+    if has == "attitude":
+        assert s["position_rmse_m"] is None and s["attitude_total_deg"] < 1e-6
+    else:
+        assert s["attitude_total_deg"] is None and s["attitude_heading_deg"] is None
+        assert s["position_rmse_m"] == pytest.approx(0.2, rel=1e-9)
