@@ -14,14 +14,18 @@ by a hash of its text, which embeds a digest of the filter library and model sou
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.util
+import inspect
 import os
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
+
+from fusecli.filters import dispatch
 
 _FILTER_DIR = Path(__file__).resolve().parent
 _LIB_FILES = ("kf_loop.py", "pf_loop.py", "dispatch.py", "records.py", "ekf.py", "ukf.py",
@@ -91,22 +95,42 @@ class _Imports:
         return alias
 
 
-def _function(signature: str, doc: str, branches: Sequence[str], default: str = "") -> str:
-    """``@njit def signature:`` with one ``if/elif`` block per branch (a branch: its lines)."""
-    lines = ["", "", "@njit(cache=True)", f"def {signature}:", f'    """{doc}"""']
+#: per dispatch name: what a slot without a branch (or a kind that never calls it) does —
+#: NaN outputs, so a bad slot stops the loop with ``loop.ERR_NONFINITE`` instead of reusing
+#: stale arrays
+_OTHERWISE = {
+    "propagate": "out[:] = np.nan",
+    "propagate_points": "out[:] = np.nan",
+    "propagate_particles": "X[:] = np.nan",
+    "linearize": "A[:] = np.nan\nBw[:] = np.nan\nF[:] = np.nan",
+    "error_state": "return False",
+    "measure": "yhat[:] = np.nan\nH[:] = np.nan",
+    "measure_points": "Y[:] = np.nan",
+}
+#: the names the generated tail may bind that the loop's text binds too (the stubs it
+#: replaces, and the same modules under the same names)
+_SHARED = frozenset(_OTHERWISE) | {"IS_EKF", "np", "njit", "_la", "_pf", "_pr"}
+
+
+def _function(name: str, branches: Sequence[str]) -> str:
+    """``@njit def name(<the stub's parameters>):`` with one ``if slot == k`` block per branch
+    (a branch: its lines) and ``_OTHERWISE[name]`` for any other slot."""
+    params = list(inspect.signature(getattr(dispatch, name)).parameters)
+    doc = " ".join((inspect.getdoc(getattr(dispatch, name)) or "").split("\n\n")[0].split())
+    lines = ["", "", "@njit(cache=True)", f"def {name}({', '.join(params)}):", f'    """{doc}"""']
     for k, body in enumerate(branches):
-        lines.append(f"    {'elif' if k else 'if'} {signature.split('(')[1].split(',')[0]} "
-                     f"== {k}:")
+        lines.append(f"    {'elif' if k else 'if'} {params[0]} == {k}:")
         lines += ["        " + line for line in body.split("\n")]
-    if default:
-        lines.append(f"    return {default}")
-    elif not branches:
-        lines.append("    pass")
+    ind = "        " if branches else "    "
+    if branches:
+        lines.append("    else:")
+    lines += [ind + line for line in _OTHERWISE[name].split("\n")]
     return "\n".join(lines)
 
 
-def _motion_functions(kind: str, motions: Sequence[MotionSet], imp: _Imports) -> list[str]:
-    """The dispatch functions of the motion slots (see ``dispatch``) for filter ``kind``."""
+def _motion_branches(kind: str, motions: Sequence[MotionSet], imp: _Imports
+                     ) -> dict[str, list[str]]:
+    """The branches of the motion dispatch functions (see ``dispatch``) for filter ``kind``."""
     prop, lin, err = [], [], []
     for k, (f, jac, A, Bw) in enumerate(motions):
         fk, jk, ak, bk = (imp.kernel(fn, f"{a}{k}") for fn, a in
@@ -137,7 +161,8 @@ def _motion_functions(kind: str, motions: Sequence[MotionSet], imp: _Imports) ->
         acall = f"{ai}(x, u, p, A)" if ai else f"_la.copy2(A, {ak}(x, u, p))"
         bcall = f"{bi}(x, u, p, Bw)" if bi else f"_la.copy2(Bw, {bk}(x, u, p))"
         fjac = f"{ji}(x, u, T, p, F)" if ji else f"_la.copy2(F, {jk}(x, u, T, p)[0])"
-        lin.append(f"if need_A:\n    {acall}\n{bcall}\nif need_F:\n    if route == 1:\n"
+        lin.append(f"if need_A:\n    {acall}\n{bcall}\nif need_F:\n"
+                   f"    if route == _pr.ROUTE_ZOH:\n"
                    f"        Fz, _Gz = _zoh(A, Bw, T)\n        _la.copy2(F, Fz)\n"
                    f"    else:\n        {fjac}")
         if kind == "ekf":  # the model's own error-state F_e and Q_e (models with a quaternion)
@@ -145,20 +170,16 @@ def _motion_functions(kind: str, motions: Sequence[MotionSet], imp: _Imports) ->
             qe = imp.variant(Bw, "_Qe_into", f"_Qei{k}") if fe else None
             err.append(f"return {fe}(x, u, T, p, Fe) and {qe}(x, u, T, p, q, Qe)"
                        if fe and qe else "return False")
-    sig = {"ekf": "propagate(slot, x, u, w, T, p, out)",
-           "ukf": "propagate_points(slot, chi, u, w, T, p, out)",
-           "pf": "propagate_particles(slot, X, u, w, T, p, Lq, Z, Xb, xn, rng)"}[kind]
-    out = [_function(sig, "f of motion slot (see dispatch).", prop),
-           _function("linearize(slot, x, u, T, p, need_A, need_F, route, A, Bw, F)",
-                     "A, B_w, F of motion slot (see dispatch).", lin)]
+    prop_name = {"ekf": "propagate", "ukf": "propagate_points", "pf": "propagate_particles"}
+    out = {prop_name[kind]: prop, "linearize": lin}
     if kind == "ekf":
-        out.append(_function("error_state(slot, x, u, T, p, q, Fe, Qe)",
-                             "The model's own F_e, Q_e (see dispatch).", err, "False"))
+        out["error_state"] = err
     return out
 
 
-def _sensor_functions(kind: str, sensors: Sequence[SensorSet], imp: _Imports) -> list[str]:
-    """The dispatch functions of the sensor slots for filter ``kind``."""
+def _sensor_branches(kind: str, sensors: Sequence[SensorSet], imp: _Imports
+                     ) -> dict[str, list[str]]:
+    """The branches of the sensor dispatch function for filter ``kind``."""
     one, rows = [], []
     for k, (h, H) in enumerate(sensors):
         hk, Hk = imp.kernel(h, f"_h{k}"), imp.kernel(H, f"_H{k}")
@@ -172,36 +193,59 @@ def _sensor_functions(kind: str, sensors: Sequence[SensorSet], imp: _Imports) ->
             call = (f"{hi}(X[i], idx, p, Y[i])" if hi else
                     f"_la.copy1(Y[i], {hk}(X[i], idx, p))")
             rows.append(f"for i in range(X.shape[0]):\n    {call}")
-    if kind == "ekf":
-        return [_function("measure(kernel, x, idx, p, yhat, H)", "h, H of sensor slot.", one)]
-    return [_function("measure_points(kernel, X, idx, p, Y)", "h per row of sensor slot.",
-                      rows)]
+    return {"measure": one} if kind == "ekf" else {"measure_points": rows}
+
+
+def _top_level_names(text: str) -> set[str]:
+    """Names a module's text binds at its top level (imports, defs, assignments)."""
+    names: set[str] = set()
+    for node in ast.parse(text).body:
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            names |= {(a.asname or a.name).split(".")[0] for a in node.names}
+        elif isinstance(node, ast.FunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            names |= {t.id for t in targets if isinstance(t, ast.Name)}
+    return names
 
 
 def source(kind: str, motions: Sequence[MotionSet], sensors: Sequence[SensorSet]) -> str:
     """Text of the generated module for filter ``kind`` over a set of models and sensors.
 
-    The loop's own source (``kf_loop.py`` for the EKF and UKF, ``pf_loop.py``) verbatim,
-    then the ``dispatch`` functions for this set: ``motions[k]`` = (f, jac, A, Bw) of motion
-    slot k, ``sensors[k]`` = (h, H) of sensor slot k (the runner maps each binding to its
-    slot), and ``IS_EKF``. A kernel's in-place variant (``<f>_into``, ``<jac>_F_into``,
-    ``<A>_into``, ``<Bw>_into``, ``<h>_into``, ``<H>_into`` in the same module) is called when
-    it exists; otherwise the allocating kernel's result is copied into the preallocated
-    array. The PF (all particles) and the UKF (all sigma points) propagate with one
-    ``<f>_rows_into(X, u, w, T, p, out)`` call when the model has one (a row view passed to a
-    call costs ~50 ns). The EKF uses a model's error-state ``<jac>_Fe_into`` and
-    ``<Bw>_Qe_into`` (both must exist; each returns False when it does not apply).
+    The loop's own source (``kf_loop.py`` for the EKF and UKF, ``pf_loop.py``) verbatim (so
+    a numba error's line number is the loop file's), then every ``dispatch`` name defined
+    for this set (parameters: the stub's): ``motions[k]`` = (f, jac, A, Bw) of motion slot
+    k, ``sensors[k]`` = (h, H) of sensor slot k (the runner maps each binding to its slot);
+    the names this kind does not call get only the ``_OTHERWISE`` body. A kernel's in-place
+    variant (``<f>_into``, ``<jac>_F_into``, ``<A>_into``, ``<Bw>_into``, ``<h>_into``,
+    ``<H>_into`` in the same module) is called when it exists; otherwise the allocating
+    kernel's result is copied into the preallocated array. The PF (all particles) and the
+    UKF (all sigma points) propagate with one ``<f>_rows_into(X, u, w, T, p, out)`` call
+    when the model has one (a row view passed to a call costs ~50 ns). The EKF uses a
+    model's error-state ``<jac>_Fe_into`` and ``<Bw>_Qe_into`` (both must exist; each
+    returns False when it does not apply).
     """
     if kind not in _LOOPS:
         raise ValueError(f"unknown filter kind {kind!r}")
     imp = _Imports()
-    funcs = _motion_functions(kind, motions, imp) + _sensor_functions(kind, sensors, imp)
+    branches = {**_motion_branches(kind, motions, imp), **_sensor_branches(kind, sensors, imp)}
+    funcs = [_function(name, branches.get(name, [])) for name in _OTHERWISE]
     loop_text = (_FILTER_DIR / _LOOPS[kind]).read_text()
-    head = (f"# Generated by fusecli.filters.codegen from {_LOOPS[kind]} (verbatim) and the "
-            f"dispatch below — do not edit. deps: {_deps()}\n")
-    tail = ["", "", "# " + "-" * 76, "# generated dispatch (replaces the stubs imported from "
-            "fusecli.filters.dispatch)", *imp.lines, "", f"IS_EKF = {kind == 'ekf'}"]
-    return head + loop_text + "\n".join(tail) + "\n".join(funcs) + "\n"
+    tail = ["", "", "# " + "-" * 76,
+            f"# Generated by fusecli.filters.codegen: {_LOOPS[kind]} verbatim above, the",
+            "# dispatch of this model set below (replacing the stubs the loop imports from",
+            f"# fusecli.filters.dispatch) — do not edit. deps: {_deps()}",
+            "import numpy as np", "from numba import njit", "",
+            "from fusecli.filters import process as _pr", *imp.lines, ""]
+    if kind != "pf":
+        tail.append(f"IS_EKF = {kind == 'ekf'}")
+    tail_text = "\n".join(tail) + "\n".join(funcs) + "\n"
+    clash = (_top_level_names(loop_text) & _top_level_names(tail_text)) - _SHARED
+    if clash:
+        raise RuntimeError(f"codegen: the generated dispatch would rebind {sorted(clash)} of "
+                           f"{_LOOPS[kind]}; rename them there or in codegen")
+    return loop_text + tail_text
 
 
 _scope: str = "combination"

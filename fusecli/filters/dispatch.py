@@ -2,13 +2,15 @@
 
 ``kf_loop.py`` and ``pf_loop.py`` are ordinary source: they import these names from here. The
 module ``codegen`` generates for one set of models is the loop's text followed by definitions
-of these same names, one ``if slot == k`` branch per motion model (``slot``) or sensor
-(``kernel``) of the set, each calling that model's kernels; the later definitions replace the
-imported stubs before numba compiles ``run``. The stubs below are never compiled: calling one
-means the generated module lacks a definition.
+of all these names (parameters as here), one ``if slot == k`` branch per motion model or
+sensor of the set, each calling that model's kernels (a slot without a branch writes NaN,
+so the loop stops with a numerical error); the later definitions replace the imported
+stubs before numba compiles ``run``, so the stubs here run only in plain Python (they
+raise).
 
 ``IS_EKF`` chooses the Kalman loop's prediction and update (EKF or UKF); numba treats the
-module-level constant as a compile-time constant and drops the other branch.
+module-level constant as a compile-time constant and drops the other branch (a speed-up
+only: the generated module defines every name for either kind).
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ def propagate_particles(slot: int, X: Array, u: Array, w: Array, T: float, p: Ar
 
 def linearize(slot: int, x: Array, u: Array, T: float, p: Array, need_A: bool, need_F: bool,
               route: int, A: Array, Bw: Array, F: Array) -> None:
-    """A = ∂f_c/∂x (if need_A), B_w = ∂f_c/∂w, F = ∂f/∂x (if need_F; by ``route``) at x."""
+    """A = ∂f_c/∂x (if need_A), B_w = ∂f_c/∂w, F = ∂f/∂x (if need_F; by ``route``: the
+    model's Jacobian, or e^{A T} for ``process.ROUTE_ZOH``) at x, into A, Bw, F."""
     raise _missing("linearize")
 
 
@@ -54,11 +57,11 @@ def error_state(slot: int, x: Array, u: Array, T: float, p: Array, q: Array, Fe:
     raise _missing("error_state")
 
 
-def measure(kernel: int, x: Array, idx: Array, p: Array, yhat: Array, H: Array) -> None:
-    """EKF: ``yhat = h(x)`` and ``H = ∂h/∂x`` of sensor ``kernel``."""
+def measure(slot: int, x: Array, idx: Array, p: Array, yhat: Array, H: Array) -> None:
+    """EKF: ``yhat = h(x)`` and ``H = ∂h/∂x`` of sensor ``slot``."""
     raise _missing("measure")
 
 
-def measure_points(kernel: int, X: Array, idx: Array, p: Array, Y: Array) -> None:
-    """UKF / PF: ``Y[i] = h(X[i])`` for every row (sigma point or particle)."""
+def measure_points(slot: int, X: Array, idx: Array, p: Array, Y: Array) -> None:
+    """UKF / PF: ``Y[i] = h(X[i])`` of sensor ``slot`` for every row (sigma point, particle)."""
     raise _missing("measure_points")

@@ -162,6 +162,7 @@ def ekf_update(x: Array, P: Array, y: Array, yhat: Array, He: Array, R: Array, t
     return 0, nis
 
 
+@njit(cache=True)
 def update_work(ne: int, mmax: int) -> Array:
     """Work array for ``ekf_update``, ``ekf_update_seq`` (and the UKF update)."""
     return np.zeros((2 * ne + 3 * mmax + 4, max(ne, mmax, 1)))

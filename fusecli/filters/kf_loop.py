@@ -1,11 +1,11 @@
 """The EKF / UKF event loop (compiled): events e0 … e1−1 of one run, state updated in place.
 
 Per event (``loop`` has the flags and error codes): the time update to the event's stamp
-(a step longer than ``max_dt`` is a gap, split into sub-steps), the quaternion-norm virtual
-measurement if the model has one, then the event's action — an input sample sets the held
-input, a measurement runs the gated update (forced once after ``gate_timeout`` of
-rejections, with covariance matching), an output-only event just records. With
-``cfg.smooth`` the prior, transition and posterior of every event go to the smoother's tape.
+(a step longer than ``max_dt`` is a gap, split into sub-steps); an input sample sets the
+held input; after a time update, the quaternion-norm virtual measurement if the model has
+one; a measurement runs the gated update (forced once after ``gate_timeout`` of
+rejections, with covariance matching); an output row is recorded. With ``cfg.smooth`` the
+prior, transition and posterior of every event go to the smoother's tape.
 
 This file is ordinary source. codegen's generated module for a set of models is this text
 followed by the definitions of the ``dispatch`` names (the per-model calls) and ``IS_EKF``;
@@ -39,42 +39,43 @@ from fusecli.filters.records import Bindings, Events, KfState, Motion, Outputs, 
 def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings,
         cfg: Settings, out: Outputs, tape: Tape) -> tuple[int, int]:
     """Filter events e0 … e1−1; returns (−1, 0), or (event, ``loop.ERR_*``) on failure."""
-    x, P, u, t_last, rej = st.x, st.P, st.u, st.t_last, st.rejecting
-    mid, mp, qw = model.slot, model.p, model.noise_psd
-    qmeth, route = model.noise_method, model.route
+    # the records' fields, taken out once per call (short names: legend on each line)
+    x, P, u, t_last, rej = st.x, st.P, st.u, st.t_last, st.rejecting  # rej: run starts [ns]
+    mid, mp, qw = model.slot, model.p, model.noise_psd  # motion slot, its params, noise PSD
+    qmeth, route = model.noise_method, model.route  # process.TQ/TGQGT/VAN_LOAN, ROUTE_*
     qs, qn, vsens = cfg.quat, cfg.quat_normalize, cfg.virtual_sensor
     smooth = cfg.smooth
-    R, mlen, thr, gto = sens.R, sens.m, sens.gate, sens.gate_timeout
+    R, mlen, thr, gto = sens.R, sens.m, sens.nis_threshold, sens.gate_timeout_ns
     n = x.shape[0]
-    ne = P.shape[0]
-    ns = 2 * ne + 1
+    ne = P.shape[0]  # error-state dimension (n − 1 with a multiplicative quaternion)
+    ns = 2 * ne + 1  # sigma points
     nw = cfg.n_noise
     mm = max(cfg.m_max, 1)
-    # work arrays, allocated once per call
-    Qf, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
+    # work arrays, allocated once per call (who uses them)
+    Qf, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))  # Q̄ and its work
     Fne, Ene, Qe, Pn = np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)), np.zeros((ne, ne))
-    nz, cnt = np.zeros((ne + 1, ne), dtype=np.int64), np.zeros(ne, dtype=np.int64)
-    upd = np.zeros((2 * ne + 3 * mm + 4, max(ne, mm)))
+    nz, cnt = np.zeros((ne + 1, ne), dtype=np.int64), np.zeros(ne, dtype=np.int64)  # sparsity
+    upd = _ekf.update_work(ne, mm)  # ekf_update_auto / ukf_update
     xtmp, err = np.zeros(n), np.zeros(ne)
     He, L, SW = np.zeros((mm, ne)), np.zeros((ne, ne)), np.zeros((ne, ne))
-    chi, chin = np.zeros((ns, n)), np.zeros((ns, n))
-    Dn, D0, Y = np.zeros((ns, ne)), np.zeros((ns, ne)), np.zeros((ns, mm))
-    wm, wc, gam, xm = np.zeros(ns), np.zeros(ns), np.zeros(1), np.zeros(n)
-    Fe = np.zeros((ne, ne))
-    xn = np.zeros(n)
-    Am, Bwm, Fm = np.zeros((n, n)), np.zeros((n, nw)), np.zeros((n, n))
-    yh = np.zeros(mm)
-    Hm = np.zeros((mm, n))
-    nzi = np.zeros((mm, ne + 1), dtype=np.int64)
-    qws, qiws, qst = _pr.q_work_nb(n, nw)
+    chi, chin = np.zeros((ns, n)), np.zeros((ns, n))  # UKF sigma points before / after f
+    Dn, D0, Y = np.zeros((ns, ne)), np.zeros((ns, ne)), np.zeros((ns, mm))  # UKF deviations, h
+    wm, wc, gam, xm = np.zeros(ns), np.zeros(ns), np.zeros(1), np.zeros(n)  # UKF weights
+    Fe = np.zeros((ne, ne))  # error-state transition
+    xn = np.zeros(n)  # f(x)
+    Am, Bwm, Fm = np.zeros((n, n)), np.zeros((n, nw)), np.zeros((n, n))  # linearize
+    yh = np.zeros(mm)  # h(x)
+    Hm = np.zeros((mm, n))  # ∂h/∂x
+    nzi = np.zeros((mm, ne + 1), dtype=np.int64)  # H's nonzero columns
+    qws, qiws, qst = _pr.q_work_nb(n, nw)  # discrete_q_ws
     rdiag = np.zeros(R.shape[0], dtype=np.bool_)
     for s in range(R.shape[0]):
         rdiag[s] = _ekf.is_diagonal(R[s, :mlen[s], :mlen[s]])
-    need_F = IS_EKF or qmeth == 1
-    need_A = qmeth == 2 or (route == 1 and need_F)
+    need_F = IS_EKF or qmeth == _pr.TGQGT
+    need_A = qmeth == _pr.VAN_LOAN or (route == _pr.ROUTE_ZOH and need_F)
     _ukf.weights(ne, cfg.ukf_alpha, cfg.ukf_beta, cfg.ukf_kappa, wm, wc, gam)
     w0 = np.zeros(nw)
-    ones = np.ones(cfg.m_max)
+    ones = np.ones(cfg.m_max)  # the virtual measurement: |q| = 1
     Phi = np.eye(ne)
     if IS_EKF:  # P exactly symmetric from here on (the EKF's products rely on it)
         _la.symmetrize(P)
@@ -96,7 +97,7 @@ def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings
                 if IS_EKF:
                     propagate(mid, x, u, w0, h, mp, xn)
                     fast = False
-                    if route == 0 and qmeth == 2 and qs >= 0:
+                    if route == _pr.ROUTE_JACOBIAN and qmeth == _pr.VAN_LOAN and qs >= 0:
                         fast = error_state(mid, x, u, h, mp, qw, Fe, Qe)
                     if fast:
                         ok = _ekf.ekf_predict_err(x, P, xn, Fe, Qe, qs, qn, smooth, Phi, Pn, SW,
@@ -146,7 +147,7 @@ def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings
                 yv = ev.y[e]
                 ts = thr[s]
             m = mlen[s]
-            kid = sens.kernel[s]
+            kid = sens.slot[s]
             idx = sens.idx[s, :sens.n_idx[s]]
             par = sens.par[s, :sens.n_par[s]]
             nis_gate = np.nan

@@ -41,7 +41,7 @@ ERR_MESSAGES = {
 
 
 @njit(cache=True)
-def record(o: int, x: Array, P: Array, full_cov: int, out_x: Array, out_P: Array,
+def record(o: int, x: Array, P: Array, full_cov: bool, out_x: Array, out_P: Array,
            truth: Array, out_nees: Array, qs: int, err: Array, L: Array, tmp: Array) -> None:
     """Write output row o: state, covariance (full or diagonal), NEES if truth is present.
 

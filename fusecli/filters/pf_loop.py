@@ -28,16 +28,17 @@ from fusecli.filters.records import Bindings, Events, Motion, Outputs, PfState, 
 def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings,
         cfg: Settings, out: Outputs) -> tuple[int, int]:
     """Filter events e0 … e1−1; returns (−1, 0), or (event, ``loop.ERR_NONFINITE``)."""
+    # the records' fields, taken out once per call (short names: legend on each line)
     X, logw, u, t_last, rej, rng = st.X, st.logw, st.u, st.t_last, st.rejecting, st.rng
-    mid, mp, qw = model.slot, model.p, model.noise_psd
-    qmeth, route = model.noise_method, model.route
-    R, mlen, thr, gto = sens.R, sens.m, sens.gate, sens.gate_timeout
+    mid, mp, qw = model.slot, model.p, model.noise_psd  # motion slot, its params, noise PSD
+    qmeth, route = model.noise_method, model.route  # process.TQ/TGQGT/VAN_LOAN, ROUTE_*
+    R, mlen, thr, gto = sens.R, sens.m, sens.nis_threshold, sens.gate_timeout_ns
     npart, n = X.shape
     nw = cfg.n_noise
     mm = max(cfg.m_max, 1)
     # work arrays, allocated once per call
-    Qf, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))
-    err, L, xtmp = np.zeros(n), np.zeros((n, n)), np.zeros(n)
+    Qf, W1, Lq = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))  # Q̄, work, chol(Q̄)
+    err, L, xtmp = np.zeros(n), np.zeros((n, n)), np.zeros(n)  # record's work
     w0 = np.zeros(nw)
     xm = np.empty(n)
     Pm = np.empty((n, n))
@@ -53,8 +54,8 @@ def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings
     xn = np.zeros(n)
     Am, Bwm, Fm = np.zeros((n, n)), np.zeros((n, nw)), np.zeros((n, n))
     qws, qiws, qst = _pr.q_work_nb(n, nw)
-    need_F = qmeth == 1
-    need_A = qmeth == 2 or (route == 1 and need_F)
+    need_F = qmeth == _pr.TGQGT
+    need_A = qmeth == _pr.VAN_LOAN or (route == _pr.ROUTE_ZOH and need_F)
     wl = np.empty(npart)
     _pf.exp_weights(logw, wl)
     _pf.moments_w(X, wl, xm, Pm)
@@ -62,9 +63,9 @@ def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings
     # the finiteness check, an output row), so a prediction followed by an update at the
     # same stamp pays one weighted-moment pass, not two; the values are the same bits
     Zf = np.empty(npart * n)
-    pw = np.zeros((2 * mm + 3, mm))
-    kw = np.zeros((n + 2 * mm + 2, max(n, mm)))
-    Ze = np.empty(npart * mm)
+    pw = np.zeros((2 * mm + 3, mm))  # loglik_nis
+    kw = np.zeros((n + 2 * mm + 2, max(n, mm)))  # ensemble_update
+    Ze = np.empty(npart * mm)  # ensemble_update's normals
     for e in range(e0, e1):
         t = ev.t[e]
         dt = (t - t_last[0]) * 1e-9
@@ -80,9 +81,9 @@ def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings
                     _pf.moments_w(X, wl, xm, Pm)
                     stale = False
                 linearize(mid, xm, u, h, mp, need_A, need_F, route, Am, Bwm, Fm)
-                _pr.discrete_q_ws(qmeth, Am, Bwm, Fm, qw, h, Qf, W1, W2, qws, qiws, qst)
-                _pf.chol_psd(Qf, W2)
-                propagate_particles(mid, X, u, w0, h, mp, W2, Zf, Xb, xn, rng)
+                _pr.discrete_q_ws(qmeth, Am, Bwm, Fm, qw, h, Qf, W1, Lq, qws, qiws, qst)
+                _pf.chol_psd(Qf, Lq)
+                propagate_particles(mid, X, u, w0, h, mp, Lq, Zf, Xb, xn, rng)
                 stale = True
             t_last[0] = t
         s = ev.stream[e]
@@ -95,7 +96,7 @@ def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings
                         u[j] = ev.y[e, c]
             else:
                 m = mlen[s]
-                measure_points(sens.kernel[s], X, sens.idx[s, :sens.n_idx[s]],
+                measure_points(sens.slot[s], X, sens.idx[s, :sens.n_idx[s]],
                                sens.par[s, :sens.n_par[s]], Yh)
                 nis = _pf.loglik_nis(Yh[:, :m], ev.y[e, :m], Lr[s, :m, :m], R[s, :m, :m], wl,
                                      lik, tmp, pw)

@@ -25,7 +25,12 @@ from numba import njit
 
 Array = np.ndarray
 
-METHODS = {"TQ": 0, "TGQGT": 1, "van_loan": 2}
+#: noise discretisation codes (``Motion.noise_method``): Q̄ = T Q, T G Q Gᵀ, or Van Loan's
+TQ, TGQGT, VAN_LOAN = 0, 1, 2
+METHODS = {"TQ": TQ, "TGQGT": TGQGT, "van_loan": VAN_LOAN}
+#: linearisation routes (``Motion.route``): the model's Jacobian of its discretised f, or
+#: F = e^{A T} of the continuous model's A (``discretized_linearization``)
+ROUTE_JACOBIAN, ROUTE_ZOH = 0, 1
 
 
 @njit(cache=True)

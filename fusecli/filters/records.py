@@ -2,7 +2,9 @@
 
 Plain ``NamedTuple`` classes: numba passes them to a jitted function as typed tuples whose
 fields are read by name at no cost, and caches the function on disk (the classes are
-importable by reference). The runner (``fusecli.filters.runner``) fills them; the loops read
+importable by reference). A record handed whole to an inner jitted call is copied by value
+(~0.45 µs per call measured for 25 arrays), so the loops take the fields out once per call
+and pass arrays to the library. The runner (``fusecli.filters.runner``) fills them; the loops read
 them and write into the arrays they hold (state, outputs, tape) in place. Scalars must keep
 one type per field (``int``, ``float``, ``bool`` as annotated) or numba compiles a second
 specialisation.
@@ -29,17 +31,17 @@ class Events(NamedTuple):
 class Motion(NamedTuple):
     """The motion model of the run: its slot in the generated module and its parameters."""
 
-    slot: int  #: which motion branch of the generated dispatch functions
+    slot: int  #: which motion branch of the generated dispatch functions (``slot == k``)
     p: Array  #: (·,) float64 the model's parameter vector (``MotionModel.p``)
     noise_psd: Array  #: (n_w,) float64 process-noise PSDs (``MotionModel.noise_psd``)
-    noise_method: int  #: ``process.METHODS`` code of the noise discretisation
-    route: int  #: 0 linearised discretisation (the model's Jacobian), 1 F = e^{A T}
+    noise_method: int  #: ``process.TQ``, ``TGQGT`` or ``VAN_LOAN``
+    route: int  #: ``process.ROUTE_JACOBIAN`` (the model's jac) or ``ROUTE_ZOH`` (F = e^{A T})
 
 
 class Bindings(NamedTuple):
     """The bound streams (the runner's bindings, then a virtual sensor if any), one row each."""
 
-    kernel: Array  #: (B,) int64 sensor slot of the generated dispatch; −1 for an input
+    slot: Array  #: (B,) int64 sensor slot of the generated dispatch; −1 for an input
     role: Array  #: (B,) int64 1 input, 0 measurement
     input_map: Array  #: (B, k) int64 input index of each value column; −1 unused
     m: Array  #: (B,) int64 measurement length
@@ -48,8 +50,8 @@ class Bindings(NamedTuple):
     idx: Array  #: (B, ·) int64 the sensor's state indices (``SensorModel.idx``)
     par: Array  #: (B, ·) float64 the sensor's parameter vector (``SensorModel.p``)
     R: Array  #: (B, m_max, m_max) float64 measurement covariance
-    gate: Array  #: (B,) float64 χ² threshold of the NIS test; 0 ungated
-    gate_timeout: Array  #: (B,) int64 rejection run [ns] after which one update is forced; 0 never
+    nis_threshold: Array  #: (B,) float64 χ² threshold of the NIS gate; 0 ungated
+    gate_timeout_ns: Array  #: (B,) int64 rejection run after which one update is forced; 0 never
 
 
 class Settings(NamedTuple):

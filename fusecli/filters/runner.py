@@ -1,7 +1,8 @@
 """The multi-rate, asynchronous event runner: a SensorLog through a generic filter.
 
 All bound streams' stamps are merged into one event array (sorted by stamp, ties in binding
-order, output-grid events last) in numpy; the compiled loop (``codegen``) then, per event,
+order, output-grid events last) in numpy; the compiled loop (``kf_loop`` / ``pf_loop``, in
+the module ``codegen`` generates for the model set, over ``records``) then, per event,
 predicts to the event's stamp with that event's own ``dt`` and applies the event: an input
 sample (zero-order hold of u), a gated measurement update, or an output-only row. A step
 longer than ``spec.max_dt`` is a gap (flagged, counted, split into sub-steps). NIS is
@@ -23,7 +24,7 @@ import numpy as np
 from fusecli import progress
 from fusecli.errors import ConfigError, ModelError, NumericalError
 from fusecli.filters import codegen, loop, records, smoother
-from fusecli.filters.process import METHODS
+from fusecli.filters.process import METHODS, ROUTE_JACOBIAN, ROUTE_ZOH
 from fusecli.filters.spec import FilterSpec, SensorBinding
 from fusecli.log import SensorLog, Stream
 from fusecli.models.base import MotionModel, SensorModel
@@ -289,17 +290,19 @@ def run_filter(
     mkern = (mk.f, mk.jac, mk.A, mk.Bw)
     mslots, sslots = codegen.slots(mkern, sens_kern)
     mod = codegen.load(codegen.source(kind, mslots, sslots))
-    mid = [codegen._key(f) for f in mkern]
-    mid = [[codegen._key(f) for f in ms] for ms in mslots].index(mid)
+    motion_slot = [[codegen._key(f) for f in ms] for ms in mslots].index(
+        [codegen._key(f) for f in mkern])
     skeys = [[codegen._key(f) for f in ss] for ss in sslots]
-    kernel_of = -np.ones(len(sensors), dtype=np.int64)
+    sensor_slot = -np.ones(len(sensors), dtype=np.int64)
     n_idx = np.zeros(len(sensors), dtype=np.int64)
     n_par = np.zeros(len(sensors), dtype=np.int64)
     for k, s in enumerate(sensors):
         if s is not None:
-            kernel_of[k] = skeys.index([codegen._key(s.kernels.h), codegen._key(s.kernels.H)])
+            sensor_slot[k] = skeys.index([codegen._key(s.kernels.h),
+                                          codegen._key(s.kernels.H)])
             n_idx[k], n_par[k] = len(s.idx), len(s.p)
-    route = 1 if motion.params.route == "discretized_linearization" else 0
+    route = (ROUTE_ZOH if motion.params.route == "discretized_linearization"
+             else ROUTE_JACOBIAN)
     qmeth = METHODS[motion.params.noise_discretization]
 
     # ---------------------------------------------------------------- state
@@ -331,12 +334,12 @@ def run_filter(
         ess_threshold=float(spec.pf.ess_threshold), resampling=int(_resampling_code(spec)),
         ukf_alpha=float(alpha), ukf_beta=float(beta), ukf_kappa=float(kappa))
     model = records.Motion(
-        slot=int(mid), p=np.ascontiguousarray(motion.p, dtype=np.float64),
+        slot=int(motion_slot), p=np.ascontiguousarray(motion.p, dtype=np.float64),
         noise_psd=np.ascontiguousarray(motion.noise_psd, dtype=np.float64),
         noise_method=int(qmeth), route=int(route))
-    sens = records.Bindings(kernel=kernel_of, role=role, input_map=in_map, m=mlen,
-                            n_idx=n_idx, n_par=n_par, idx=sidx, par=sp, R=R, gate=thr,
-                            gate_timeout=gto)
+    sens = records.Bindings(slot=sensor_slot, role=role, input_map=in_map, m=mlen,
+                            n_idx=n_idx, n_par=n_par, idx=sidx, par=sp, R=R,
+                            nis_threshold=thr, gate_timeout_ns=gto)
     events = records.Events(t=ev_t, stream=ev_s, y=ev_y, out=ev_out)
     out_x = np.zeros((n_out, n))
     out_P = np.zeros((n_out, ne, ne if full else 1))
@@ -366,11 +369,12 @@ def run_filter(
         outs = records.Outputs(out_x, out_P, ev_nis, ev_flag, truth_rows, out_nees,
                                np.zeros(0))
 
-        def kf(a: int, b: int, kst: records.KfState, tape: smoother.Tape,
-               t0: int) -> tuple[int, int]:
-            # the tape's row 0 is event t0 (a segment's first): a chunk starts at row a − t0
-            rows = records.Tape(*(arr[a - t0:] for arr in tape.arrays()))
-            return mod.run(events, a, b, kst, model, sens, cfg, outs, rows)
+        def kf(c0: int, c1: int, kst: records.KfState, tape: smoother.Tape,
+               seg0: int) -> tuple[int, int]:
+            # events c0 … c1−1; the tape's row 0 is event seg0 (its segment's first), so the
+            # chunk's rows start at c0 − seg0
+            rows = records.Tape(*(arr[c0 - seg0:] for arr in tape.arrays()))
+            return mod.run(events, c0, c1, kst, model, sens, cfg, outs, rows)
 
         tape = smoother.Tape(0, n, ne)
         bounds = [0, n_ev]
@@ -449,7 +453,8 @@ def _pf_state(state: FilterState | None, x: Array, P: Array,
               spec: FilterSpec) -> tuple[Array, Array, Array]:
     """Particles, log-weights and RNG state: from a saved state or drawn from N(x0, P0)."""
     if state is not None and state.particles is not None:
-        return (np.array(state.particles, dtype=np.float64), np.array(state.logw),
+        return (np.array(state.particles, dtype=np.float64),
+                np.array(state.logw, dtype=np.float64),
                 np.array(state.rng, dtype=np.uint64))
     npart = int(spec.pf.n_particles)
     rng = np.array([(int(spec.pf.seed) * 0x2545F4914F6CDD1D + 1) % 2**64], dtype=np.uint64)
