@@ -305,10 +305,14 @@ def command(trajectory: str, truth: str, all_samples: bool, skip: float, align: 
         if (not any(c in est_cols for c in ("z", "pz", "pos_z")) if est_cols
                 else not np.any(pos[:, 2])):
             shift[2] = 0.0  # a planar trajectory (TUM: z = 0 on every row): east and north
+        # the positions are in the truth's frame by now: a NED truth takes (north, east, down)
+        truth_ned = (ref_frame_said or "ENU") == "NED"
+        if truth_ned:
+            shift = shift @ NED_ENU.T
         pos = pos + shift
         click.echo(f"fuse: positions shifted by ({shift[0]:.2f}, {shift[1]:.2f}, {shift[2]:.2f}) m "
-                   "from fuse's ENU origin (first GNSS fix, report.json) to the truth's",
-                   err=True)
+                   f"({'north, east, down' if truth_ned else 'east, north, up'}) from fuse's "
+                   "ENU origin (first GNSS fix, report.json) to the truth's", err=True)
     moving = None
     if not all_samples:
         for name in ("moving", "moving_v"):

@@ -225,3 +225,36 @@ def test_evaluate_ignores_the_filler_of_a_tum_file(tmp_path: Path, has: str) -> 
     else:
         assert s["attitude_total_deg"] is None and s["attitude_heading_deg"] is None
         assert s["position_rmse_m"] == pytest.approx(0.2, rel=1e-9)
+
+
+def test_evaluate_shifts_enu_origins_into_a_ned_truth(tmp_path: Path) -> None:
+    # before: the offset between fuse's ENU origin (first fix) and the truth's was added as
+    # (east, north, up) to positions already turned into the NED truth's frame: the vehicle
+    # sample scored RMSE 1.636 m against its NED truth, 0.265 m against the ENU one
+    from fusecli.models.sensors.gnss import LocalENU
+
+    res = _planar()
+    ref = LocalENU(58.4, 15.6, 80.0)
+    lat, lon, alt = ref.to_lla(np.array([[3.0, -2.0, 0.0]]))  # fuse's origin: 3 m E, -2 m N
+    report = {"enu_reference": {"lat_deg": float(lat[0]), "lon_deg": float(lon[0]),
+                                "alt_m": float(alt[0])}, "local_frame": {"axes": "ENU"}}
+    out = tmp_path / "run"
+    out.mkdir()
+    write_trajectory_csv(res, out / "trajectory.csv")
+    (out / "report.json").write_text(json.dumps(report))
+    p = res.position + np.array([3.0, -2.0, 0.0])  # the truth's positions about its origin
+    h = res.x[:, 3]
+    rows = {"ENU": (p[:, 0], p[:, 1], h), "NED": (p[:, 1], p[:, 0], np.pi / 2 - h)}
+    got = {}
+    for frame, (a, b, hf) in rows.items():
+        truth = tmp_path / f"truth_{frame}.csv"
+        truth.write_text("t,pos_x,pos_y,psi_v,enu_ref_lat,enu_ref_lon,enu_ref_alt\n" + "".join(
+            f"{t * 1e-9},{x},{y},{hh},58.4,15.6,80.0\n"
+            for t, x, y, hh in zip(res.t_ns, a, b, hf, strict=True)))
+        r = run_cli(["evaluate", str(out / "trajectory.csv"), str(truth), "--json",
+                     "--truth-frame", frame])
+        assert r.code == 0, r.err
+        got[frame] = json.loads(r.out)
+    for frame in rows:
+        assert got[frame]["position_rmse_m"] < 1e-6, frame
+        assert got[frame]["attitude_heading_deg"] < 1e-6, frame
