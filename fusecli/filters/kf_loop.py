@@ -82,16 +82,12 @@ def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings
     for e in range(e0, e1):
         t = ev.t[e]
         dt = (t - t_last[0]) * 1e-9
-        flag = 0
+        flag = _lp.GAP if dt > cfg.max_dt else 0  # a gap: split into sub-steps
         if smooth:
             _la.eye_into(Phi)
         predicted = False
         if dt > 0.0:
-            nsub = 1
-            if dt > cfg.max_dt:
-                flag |= _lp.GAP
-                nsub = int(np.ceil(dt / cfg.sub_dt))
-            h = dt / nsub
+            nsub, h = _lp.substeps(dt, cfg.max_dt, cfg.sub_dt)
             for _k in range(nsub):
                 # ---------------------------------------------------- time update
                 if IS_EKF:

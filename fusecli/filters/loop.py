@@ -41,6 +41,16 @@ ERR_MESSAGES = {
 
 
 @njit(cache=True)
+def substeps(dt: float, max_dt: float, sub_dt: float) -> tuple[int, float]:
+    """(count, length) of the steps of a time update over dt [s]: one, or for a gap
+    (dt > max_dt) ``ceil(dt / sub_dt)`` equal ones."""
+    if dt > max_dt:
+        nsub = int(np.ceil(dt / sub_dt))
+        return nsub, dt / nsub
+    return 1, dt / 1
+
+
+@njit(cache=True)
 def record(o: int, x: Array, P: Array, full_cov: bool, out_x: Array, out_P: Array,
            truth: Array, out_nees: Array, qs: int, err: Array, L: Array, tmp: Array) -> None:
     """Write output row o: state, covariance (full or diagonal), NEES if truth is present.
