@@ -67,8 +67,10 @@ def state_units(result: RunResult, model: str, params: Mapping[str, Any] | None)
     return [_unit_by_name(n) for n in names]
 
 
-def _frame_of(name: str, world: str) -> str:
+def _frame_of(name: str, world: str, euler: bool = True) -> str:
     n = name.lower()
+    if n == "theta" and not euler:  # planar_ins: the IMU's pitch, not turned by NED
+        return "pitch about the body's y (left) axis, positive nose down (sensor axes)"
     if n in ("qw", "qx", "qy", "qz"):
         return f"body-to-world quaternion (Hamilton, w x y z), world {world}"
     if n in ("x", "y", "z") or (len(n) == 2 and n[0] in "pva" and n[1] in "xyz"):
@@ -104,12 +106,13 @@ def column_descriptions(result: RunResult, *, model: str,
         cols["t_ns"] = {"unit": "ns", "frame": "time",
                         "description": "the exact stamp, integer nanoseconds (the log's epoch)"}
     units = state_units(result, model, params)
+    euler = {"phi", "theta", "psi"} <= set(result.state_names)
     for name, unit in zip(result.state_names, units, strict=True):
-        cols[name] = {"unit": unit, "frame": _frame_of(name, world),
+        cols[name] = {"unit": unit, "frame": _frame_of(name, world, euler),
                       "description": "estimated state"
                       + (" (smoothed)" if result.filtered_x is not None else "")}
     for name, unit in zip(result.state_names, units, strict=True):
-        cols[f"std_{name}"] = {"unit": unit, "frame": _frame_of(name, world),
+        cols[f"std_{name}"] = {"unit": unit, "frame": _frame_of(name, world, euler),
                                "description": f"standard deviation of {name}"
                                + (" (first order)" if name in _ATTITUDE_UNITS
                                   and name.startswith("q") else "")}

@@ -115,6 +115,11 @@ def test_report_columns_of_a_ned_run_describe_the_ned_heading() -> None:
     for frame, cols in (("ENU", enu), ("NED", ned)):  # no column names the other frame
         other = "NED" if frame == "ENU" else "ENU"
         assert not [c for c, d in cols.items() if other in d["frame"]], frame
+    # planar_ins: its pitch theta is the IMU's (sensor axes), which NED does not turn
+    ins = RunResult(t_ns=res.t_ns, state_names=("px", "py", "v", "h", "theta"),
+                    x=np.zeros((res.n, 5)), std=np.zeros((res.n, 5)))
+    theta = column_descriptions(to_ned(ins), model="planar_ins", world="NED")["theta"]
+    assert "NED" not in theta["frame"] and "sensor" in theta["frame"]
     # attitude engine: the heading σ is about world z, which points down in NED
     att = RunResult(t_ns=res.t_ns, state_names=("qw", "qx", "qy", "qz"), x=res.quaternion,
                     std=np.zeros((res.n, 4)), quaternion=res.quaternion,
