@@ -308,6 +308,12 @@ def to_ned(result: RunResult) -> RunResult:
         x[:, qi] = quat
         if fx is not None:
             fx[:, qi] = quat_multiply(np.tile(_Q_ENU_TO_NED, (len(fx), 1)), fx[:, qi])
+    tilt = ("std_tilt_x", "std_tilt_y", "std_heading")
+    if quat is not None and all(c in names for c in q_cols) and all(k in extra for k in tilt):
+        from fusecli.engines.attitude import quaternion_std  # the world-frame σ, now NED's
+
+        std[:, [names.index(c) for c in q_cols]] = quaternion_std(
+            quat, np.column_stack([extra[k] for k in tilt]))
     if euler and quat is not None:
         from scipy.spatial.transform import Rotation
 

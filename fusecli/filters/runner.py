@@ -245,7 +245,9 @@ def run_filter(
         t_start = int(ev_t.min()) if t0_ns is None else int(t0_ns)
     if spec.output_rate is not None:
         step = 1e9 / spec.output_rate
-        t_grid = (t_start + np.arange(1, int((ev_t.max() - t_start) / step) + 1) * step)
+        # rows from the start on (a resumed run's start is the previous run's last row)
+        first = 1 if state is not None else 0
+        t_grid = (t_start + np.arange(first, int((ev_t.max() - t_start) / step) + 1) * step)
         t_grid = np.round(t_grid).astype(np.int64)
         ev_t = np.concatenate([ev_t, t_grid])
         ev_s = np.concatenate([ev_s, np.full(t_grid.size, -1, dtype=np.int64)])

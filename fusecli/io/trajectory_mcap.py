@@ -23,7 +23,7 @@ input's (acc, gyr, odom, gnss …); the MCAP reader skips the ``/fuse/`` topics 
 
 Frames follow REP 103/105: ``frame_id`` (default ``map``) is the ENU world frame, whatever
 ``output.frame`` says for the text files; ``child_frame_id`` (default ``base_link``) is the
-body (sensor) frame. The estimate is written at ``rate_hz`` (``output.mcap_rate``, 20 Hz by
+body (sensor) frame. The estimate is written at ``rate_hz`` (``output.mcap_rate``, 10 Hz by
 default; ``null`` writes every estimate); the inputs are copied at their own rate. Measured on a
 1 h, 400 Hz AHRS run (1.44 M estimates), CPU time of writing / file size: 10 Hz 0.5 s / 4 MB,
 20 Hz 1.0 s / 8 MB, 50 Hz 2.5 s / 20 MB, every estimate 21 s / 156 MB (zstd chunks). The cost
@@ -61,7 +61,7 @@ from fusecli.log import SensorLog
 from fusecli.results import RunResult
 
 TOPICS = {"odom": "/fuse/odom", "tf": "/tf", "fix": "/fuse/fix"}
-DEFAULT_RATE_HZ = 20.0  # = config OutputConfig.mcap_rate
+DEFAULT_RATE_HZ = 10.0  # = config OutputConfig.mcap_rate
 #: state names of a position, a world-frame velocity, a speed along the heading, a heading
 _POSITIONS = (("px", "py", "pz"), ("x", "y", "z"), ("px", "py"), ("x", "y"))
 _VELOCITIES = (("vx", "vy", "vz"), ("vx", "vy"))

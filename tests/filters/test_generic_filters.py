@@ -679,3 +679,14 @@ def test_one_compiled_specialisation_whatever_the_options() -> None:
     used = [m for m in codegen._loaded.values() if m.run.signatures]  # any module, any test
     assert {len(m.run.signatures) for m in used} == {1}
     assert len(used) >= 3  # ekf, ukf and pf modules
+
+
+def test_output_rate_grid_starts_at_the_first_sample_and_resumes_without_a_repeat() -> None:
+    motion, log, bindings, X, t = _simulate("kinematic", n=100, seed=1, model_noise=0.3)
+    spec = FilterSpec(output_rate=5.0)
+    res = run_filter(log, motion, bindings, spec, X[0], np.eye(4))
+    assert res.t_ns[0] == t[0]
+    first = testing.make_log({k: (log[k].t_ns[:50], log[k].values[:50]) for k in log})
+    a = run_filter(first, motion, bindings, spec, X[0], np.eye(4))
+    b = run_filter(log, motion, bindings, spec, state=a.final_state)
+    assert b.t_ns[0] > a.t_ns[-1] and np.all(np.diff(np.r_[a.t_ns, b.t_ns]) > 0)

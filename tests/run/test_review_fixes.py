@@ -270,3 +270,22 @@ def test_recording_of_a_ned_run_has_ned_axes_and_gnss(tmp_path: Path) -> None:
     enu = np.asarray(r.gnss_enu[1], np.float64)[:, :3]
     np.testing.assert_allclose(pts, np.column_stack([enu[:, 1], enu[:, 0], -enu[:, 2]]),
                                rtol=1e-6, atol=1e-6)
+
+
+def test_ned_output_quaternion_stds_follow_the_turned_quaternion() -> None:
+    # the attitude engine's std_q* are those of its world-frame σ (tilt x, y, heading) at q:
+    # in NED, at the NED quaternion with the east/north tilts swapped
+    from scipy.spatial.transform import Rotation
+
+    from fusecli.engines.attitude import quaternion_std
+
+    q = Rotation.from_euler("xyz", [[0.1, -0.4, 0.7], [0.5, 0.2, -2.0]]).as_quat()[:, [3, 0, 1, 2]]
+    sig = np.array([[0.01, 0.03, 0.2], [0.02, 0.005, 0.1]])
+    extra = {"std_tilt_x": sig[:, 0], "std_tilt_y": sig[:, 1], "std_heading": sig[:, 2]}
+    names = ("qw", "qx", "qy", "qz")
+    res = _result(names, q.copy(), quaternion=q.copy(), extra=extra)
+    res.std[:] = quaternion_std(q, sig)
+    out = to_ned(res)
+    want = quaternion_std(out.quaternion, sig[:, [1, 0, 2]])
+    np.testing.assert_allclose(out.std, want, rtol=1e-12)
+    assert not np.allclose(out.std, res.std, rtol=1e-3)
