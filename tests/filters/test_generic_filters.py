@@ -7,6 +7,7 @@ every model), so the whole file compiles three modules once; later sessions load
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -690,3 +691,20 @@ def test_output_rate_grid_starts_at_the_first_sample_and_resumes_without_a_repea
     a = run_filter(first, motion, bindings, spec, X[0], np.eye(4))
     b = run_filter(log, motion, bindings, spec, state=a.final_state)
     assert b.t_ns[0] > a.t_ns[-1] and np.all(np.diff(np.r_[a.t_ns, b.t_ns]) > 0)
+
+
+def test_combination_scope_module_gives_the_registry_modules_result() -> None:
+    """fuse run compiles one module per model set, these tests one for every model: the
+    slot dispatch must not change a bit of the result."""
+    motion, log, bindings, X, _t = _simulate("kinematic", n=60, seed=8, model_noise=0.2)
+    spec = FilterSpec(smoother="rts")
+    registry = run_filter(log, motion, bindings, spec, X[0], np.eye(4))
+    codegen.set_scope("combination")
+    try:
+        alone = run_filter(log, motion, bindings, spec, X[0], np.eye(4))
+    finally:
+        codegen.set_scope("registry")
+    assert np.array_equal(alone.x, registry.x) and np.array_equal(alone.P, registry.P)
+    assert np.array_equal(alone.x_smooth, registry.x_smooth)
+    mods = [m for m in codegen._loaded.values() if m.run.signatures]
+    assert any("rigid_body" not in Path(m.__file__).read_text() for m in mods)  # a lone one
