@@ -2,31 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO.parent / "shared" / "data"
-
-
-def pytest_configure(config: pytest.Config) -> None:
-    """Before pytest-xdist starts its workers: compile the common kernels once, in two
-    processes (``tests/warm_kernels.py``), instead of in every worker at the same time."""
-    if hasattr(config, "workerinput") or not config.getoption("numprocesses", None):
-        return  # a worker, or no workers: kernels compile as the tests need them
-    if os.environ.get("FUSE_TEST_WARMUP", "1") == "0":
-        return
-    procs = [subprocess.Popen([sys.executable, "-m", "tests.warm_kernels", str(part)],
-                              cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                              text=True) for part in (0, 1)]
-    for proc in procs:
-        _, err = proc.communicate()
-        if proc.returncode != 0:  # the tests will say what is wrong; say it here too
-            print(f"tests/warm_kernels.py failed:\n{err[-2000:]}", file=sys.stderr)
 
 
 @pytest.fixture
