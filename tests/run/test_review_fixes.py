@@ -83,7 +83,14 @@ def test_ned_planar_trajectory_scores_like_the_enu_one(tmp_path: Path) -> None:
                      str(repo / "sample_logs/target.truth.csv"), "--json"])
         assert r.code == 0, r.err
         rms[frame] = json.loads(r.out)
-    assert rms["NED"] == pytest.approx(rms["ENU"], rel=1e-6)
+    assert rms["NED"].keys() == rms["ENU"].keys()
+    for key, enu in rms["ENU"].items():  # numbers to 1e-6, the rest (None, text) equal
+        ned = rms["NED"][key]
+        if isinstance(enu, float):
+            assert ned == pytest.approx(enu, rel=1e-6), key
+        else:
+            assert ned == enu, key
+    assert rms["ENU"]["attitude_heading_deg"] < 20.0  # a heading was scored
 
 
 def _odom(path: Path) -> list:
