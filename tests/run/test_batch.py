@@ -157,7 +157,9 @@ class _DieReading(WorkerPlugin):
     """Installed in every worker process of the cluster, restarted ones too: a worker that
     reads one of the named logs sends itself the signal (SIGKILL: what the OOM killer does,
     SIGSEGV: a crash in a compiled kernel) and dies for real, nanny and scheduler seeing it.
-    Each log name read is appended to ``record`` first."""
+    Each log name read is appended to ``record`` first, as ``warm <name>`` when the read is
+    the warm-up's (``batch.warm_worker``: how many workers it reaches depends on timing) and
+    ``task <name>`` otherwise."""
 
     name = "fuse-test-die-reading"
 
@@ -170,9 +172,12 @@ class _DieReading(WorkerPlugin):
         real, deaths, record = fusecli.io.read_log, self.deaths, self.record
 
         def read_log(paths, *args, **kwargs):
+            import sys
+
             names = [Path(str(p)).name for p in paths]
+            warm = sys._getframe(1).f_code.co_name == "warm_worker"
             with open(record, "a") as fh:
-                fh.write("".join(n + "\n" for n in names))
+                fh.write("".join(("warm " if warm else "task ") + n + "\n" for n in names))
             for n in names:
                 if n in deaths:
                     os.kill(os.getpid(), deaths[n])
@@ -222,11 +227,13 @@ def test_a_worker_process_that_dies_fails_its_log_alone(tmp_path, logs, monkeypa
         assert (tmp_path / "out" / name / "trajectory.csv").is_file()
     doc = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert (doc["ok"], doc["failed"]) == (2, 2)
-    # warm-up (both workers, killed.csv's head), then each log's task once: no retry of the
-    # crashing logs, no re-run of a finished log whose worker died later
-    read = [Path(line).name for line in reads.read_text().split()]
-    assert sorted(read) == sorted(["killed.csv", "killed.csv", "killed.csv", "phone.csv",
-                                   "segfault.csv", "phone.csv"]), read
+    # each log's task once: no retry of the crashing logs, no re-run of a finished log whose
+    # worker died later; the warm-up reads only killed.csv's head, on at most both workers
+    lines = [line.split() for line in reads.read_text().splitlines()]
+    tasks = sorted(name for kind, name in lines if kind == "task")
+    warm = [name for kind, name in lines if kind == "warm"]
+    assert tasks == sorted(["killed.csv", "phone.csv", "segfault.csv", "phone.csv"]), lines
+    assert set(warm) <= {"killed.csv"} and len(warm) <= 2, lines
     assert "Traceback" not in r.err, r.err
 
 
