@@ -49,8 +49,9 @@ def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings
     n = x.shape[0]
     ne = P.shape[0]  # error-state dimension (n − 1 with a multiplicative quaternion)
     ns = 2 * ne + 1  # sigma points
-    nw = cfg.n_noise
-    mm = max(cfg.m_max, 1)
+    nw = qw.shape[0]  # process-noise dimension
+    mmax = R.shape[1]  # longest measurement (≥ 1)
+    mm = max(mmax, 1)
     # work arrays, allocated once per call (who uses them)
     Qf, W1, W2 = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))  # Q̄ and its work
     Fne, Ene, Qe, Pn = np.zeros((ne, n)), np.zeros((n, ne)), np.zeros((ne, ne)), np.zeros((ne, ne))
@@ -75,7 +76,7 @@ def run(ev: Events, e0: int, e1: int, st: KfState, model: Motion, sens: Bindings
     need_A = qmeth == _pr.VAN_LOAN or (route == _pr.ROUTE_ZOH and need_F)
     _ukf.weights(ne, cfg.ukf_alpha, cfg.ukf_beta, cfg.ukf_kappa, wm, wc, gam)
     w0 = np.zeros(nw)
-    ones = np.ones(cfg.m_max)  # the virtual measurement: |q| = 1
+    ones = np.ones(mmax)  # the virtual measurement: |q| = 1
     Phi = np.eye(ne)
     if IS_EKF:  # P exactly symmetric from here on (the EKF's products rely on it)
         _la.symmetrize(P)

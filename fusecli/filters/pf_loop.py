@@ -34,18 +34,19 @@ def run(ev: Events, e0: int, e1: int, st: PfState, model: Motion, sens: Bindings
     qmeth, route = model.noise_method, model.route  # process.TQ/TGQGT/VAN_LOAN, ROUTE_*
     R, mlen, thr, gto = sens.R, sens.m, sens.nis_threshold, sens.gate_timeout_ns
     npart, n = X.shape
-    nw = cfg.n_noise
-    mm = max(cfg.m_max, 1)
+    nw = qw.shape[0]  # process-noise dimension
+    mmax = R.shape[1]  # longest measurement (≥ 1)
+    mm = max(mmax, 1)
     # work arrays, allocated once per call
     Qf, W1, Lq = np.zeros((n, n)), np.zeros((n, n)), np.zeros((n, n))  # Q̄, work, chol(Q̄)
     err, L, xtmp = np.zeros(n), np.zeros((n, n)), np.zeros(n)  # record's work
     w0 = np.zeros(nw)
     xm = np.empty(n)
     Pm = np.empty((n, n))
-    Yh = np.empty((npart, cfg.m_max))
+    Yh = np.empty((npart, mmax))
     tmp = np.empty(npart)
     lik = np.empty(npart)
-    Lr = np.zeros((R.shape[0], cfg.m_max, cfg.m_max))
+    Lr = np.zeros((R.shape[0], mmax, mmax))
     for s in range(R.shape[0]):
         if mlen[s] > 0:
             _la.chol(R[s, :mlen[s], :mlen[s]], Lr[s, :mlen[s], :mlen[s]])

@@ -33,7 +33,7 @@ class Motion(NamedTuple):
 
     slot: int  #: which motion branch of the generated dispatch functions (``slot == k``)
     p: Array  #: (·,) float64 the model's parameter vector (``MotionModel.p``)
-    noise_psd: Array  #: (n_w,) float64 process-noise PSDs (``MotionModel.noise_psd``)
+    noise_psd: Array  #: (n_w,) float64 process-noise PSDs (``MotionModel.noise_psd``); n_w
     noise_method: int  #: ``process.TQ``, ``TGQGT`` or ``VAN_LOAN``
     route: int  #: ``process.ROUTE_JACOBIAN`` (the model's jac) or ``ROUTE_ZOH`` (F = e^{A T})
 
@@ -49,7 +49,7 @@ class Bindings(NamedTuple):
     n_par: Array  #: (B,) int64 used length of the ``par`` row
     idx: Array  #: (B, ·) int64 the sensor's state indices (``SensorModel.idx``)
     par: Array  #: (B, ·) float64 the sensor's parameter vector (``SensorModel.p``)
-    R: Array  #: (B, m_max, m_max) float64 measurement covariance
+    R: Array  #: (B, m_max, m_max) float64 measurement covariance (m_max: the longest)
     nis_threshold: Array  #: (B,) float64 χ² threshold of the NIS gate; 0 ungated
     gate_timeout_ns: Array  #: (B,) int64 rejection run after which one update is forced; 0 never
 
@@ -62,8 +62,6 @@ class Settings(NamedTuple):
     virtual_sensor: int  #: binding row of the quaternion-norm virtual measurement; −1 none
     full_cov: bool  #: output rows keep the full covariance (else its diagonal)
     smooth: bool  #: write the smoother's tape
-    n_noise: int  #: process-noise dimension n_w
-    m_max: int  #: longest measurement
     max_dt: float  #: a longer step is a gap [s]
     sub_dt: float  #: sub-step of a gap [s]
     ess_threshold: float  #: PF: resample below this fraction of the particles

@@ -165,7 +165,10 @@ def run_filter(
                          hint="use filter.type: ekf or ukf")
     n = motion.n
     nu = len(motion.input_names)
-    nw = len(motion.noise_names)
+    if len(motion.noise_psd) != len(motion.noise_names):  # the loops size B_w by the PSDs
+        raise ModelError(f"'{motion.name}' has {len(motion.noise_psd)} noise PSDs for "
+                         f"{len(motion.noise_names)} noises ({', '.join(motion.noise_names)})",
+                         hint="give one value per noise in model.params.noise")
     has_q = motion.quaternion_slice is not None
     mult = has_q and spec.attitude == "multiplicative" and kind != "pf"
     qs = motion.quaternion_slice.start if mult else -1
@@ -331,7 +334,7 @@ def run_filter(
     cfg = records.Settings(
         quat=int(qs), quat_normalize=int(qn),
         virtual_sensor=len(sensors) - 1 if virtual is not None else -1,
-        full_cov=bool(full), smooth=bool(smooth), n_noise=int(nw), m_max=int(mmax),
+        full_cov=bool(full), smooth=bool(smooth),
         max_dt=float(spec.max_dt), sub_dt=float(spec.sub_dt or spec.max_dt),
         ess_threshold=float(spec.pf.ess_threshold), resampling=int(_resampling_code(spec)),
         ukf_alpha=float(alpha), ukf_beta=float(beta), ukf_kappa=float(kappa))

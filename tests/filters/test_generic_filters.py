@@ -7,7 +7,6 @@ every model), so the whole file compiles three modules once; later sessions load
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -699,12 +698,14 @@ def test_combination_scope_module_gives_the_registry_modules_result() -> None:
     motion, log, bindings, X, _t = _simulate("kinematic", n=60, seed=8, model_noise=0.2)
     spec = FilterSpec(smoother="rts")
     registry = run_filter(log, motion, bindings, spec, X[0], np.eye(4))
+    k, s = motion.kernels, bindings[0].sensor.bind(motion.state_names).kernels
     codegen.set_scope("combination")
     try:
         alone = run_filter(log, motion, bindings, spec, X[0], np.eye(4))
+        mslots, sslots = codegen.slots((k.f, k.jac, k.A, k.Bw), [(s.h, s.H)])
+        lone = codegen.load(codegen.source("ekf", mslots, sslots))
     finally:
         codegen.set_scope("registry")
     assert np.array_equal(alone.x, registry.x) and np.array_equal(alone.P, registry.P)
     assert np.array_equal(alone.x_smooth, registry.x_smooth)
-    mods = [m for m in codegen._loaded.values() if m.run.signatures]
-    assert any("rigid_body" not in Path(m.__file__).read_text() for m in mods)  # a lone one
+    assert (len(mslots), len(sslots)) == (1, 1) and lone.run.signatures  # the lone one ran
